@@ -1,0 +1,125 @@
+"""Typed configuration: ``params.yaml`` sections as frozen dataclasses (DESIGN.md §9).
+
+Each section of ``params.yaml`` has a dataclass here with the same keys; loading checks every key
+(unknown keys and wrong types are errors naming the file and the key path, as VMAS's
+``check_kwargs_consumed`` and nanoGPT's ``GPTConfig`` do). Later stages add their sections.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal, TypeVar, get_args, get_origin, get_type_hints
+
+import yaml
+
+__all__ = ["ConfigError", "EnvironmentParams", "Params", "from_mapping", "load_params"]
+
+T = TypeVar("T")
+
+
+class ConfigError(ValueError):
+    """A bad configuration value: ``str(err)`` is ``"<file>: <key path>: <what was expected>"``."""
+
+    def __init__(self, source: str, key: str, message: str):
+        self.source, self.key, self.message = source, key, message
+        super().__init__(f"{source}: {key}: {message}" if key else f"{source}: {message}")
+
+
+@dataclass(frozen=True)
+class EnvironmentParams:
+    """``environment``: which environment the pipeline models (a shipped name or a YAML path)."""
+
+    name: str = "shopping_mall"
+
+
+@dataclass(frozen=True)
+class Params:
+    """The whole of ``params.yaml``.
+
+    ``scale`` selects the sizes: ``full`` reproduces the paper, ``smoke`` runs the same graph at
+    toy scale (tests, CI). ``seed`` is the root of every random choice in the pipeline.
+    """
+
+    scale: Literal["full", "smoke"] = "smoke"
+    seed: int = 0
+    environment: EnvironmentParams = field(default_factory=EnvironmentParams)
+
+
+def from_mapping(cls: type[T], data: Any, source: str = "<params>", key: str = "") -> T:
+    """Build the dataclass ``cls`` from a mapping, checking keys and types recursively.
+
+    >>> from_mapping(Params, {"scale": "full", "environment": {"name": "shopping_mall"}}).scale
+    'full'
+    >>> from_mapping(Params, {"sclae": "full"})
+    Traceback (most recent call last):
+    ...
+    nwnlib.config.ConfigError: <params>: sclae: unknown key (expected one of: environment, scale, seed)
+    """
+    if not isinstance(data, dict):
+        raise ConfigError(source, key, f"expected a mapping, got {data!r}")
+    hints = get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    for k in data:
+        if k not in fields:
+            raise ConfigError(source, _join(key, k),
+                              f"unknown key (expected one of: {', '.join(sorted(fields))})")
+    values = {}
+    for name, f in fields.items():
+        if name in data:
+            values[name] = _coerce(hints[name], data[name], source, _join(key, name))
+        elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+            raise ConfigError(source, _join(key, name), "missing required key")
+    return cls(**values)
+
+
+def _join(key: str, name: Any) -> str:
+    return f"{key}.{name}" if key else str(name)
+
+
+def _coerce(tp: Any, value: Any, source: str, key: str) -> Any:
+    origin = get_origin(tp)
+    if dataclasses.is_dataclass(tp):
+        return from_mapping(tp, value, source, key)
+    if origin is Literal:
+        if value not in get_args(tp):
+            raise ConfigError(source, key, f"expected one of {list(get_args(tp))}, got {value!r}")
+        return value
+    if origin in (typing.Union, types.UnionType):
+        for arg in get_args(tp):
+            try:
+                return _coerce(arg, value, source, key)
+            except ConfigError:
+                continue
+        raise ConfigError(source, key, f"expected {tp}, got {value!r}")
+    if origin is tuple:
+        if not isinstance(value, list):
+            raise ConfigError(source, key, f"expected a list, got {value!r}")
+        (item,) = get_args(tp)[:1]
+        return tuple(_coerce(item, v, source, f"{key}[{i}]") for i, v in enumerate(value))
+    if tp is type(None):
+        if value is not None:
+            raise ConfigError(source, key, f"expected null, got {value!r}")
+        return None
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(source, key, f"expected a number, got {value!r}")
+        return float(value)
+    if tp in (int, str, bool):
+        if type(value) is not tp:
+            raise ConfigError(source, key, f"expected {tp.__name__}, got {value!r}")
+        return value
+    raise TypeError(f"unsupported config type {tp!r} at {key}")  # pragma: no cover
+
+
+def load_params(path: str | Path = "params.yaml") -> Params:
+    """Load and check ``params.yaml``."""
+    p = Path(path)
+    try:
+        data = yaml.safe_load(p.read_text(encoding="utf-8"))
+    except yaml.YAMLError as exc:
+        raise ConfigError(str(p), "", f"invalid YAML: {exc}") from None
+    return from_mapping(Params, data if data is not None else {}, str(p))
