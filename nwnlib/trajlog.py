@@ -48,7 +48,9 @@ __all__ = [
     "TrajlogError",
     "format_action",
     "format_duration",
+    "dumps",
     "iter_read",
+    "loads",
     "parse_action",
     "read",
     "read_dataset",
@@ -198,11 +200,11 @@ def _diagnose(text: str) -> tuple[int, str]:
 
     def expect_int(what: str) -> None:
         nonlocal i
-        if i >= n or not text[i].isdigit() or not text[i].isascii():
+        if i >= n or not _digit(text[i]):
             raise _Found(i, f"expected {what}")
-        if text[i] == "0" and i + 1 < n and text[i + 1].isdigit():
+        if text[i] == "0" and i + 1 < n and _digit(text[i + 1]):
             raise _Found(i, f"expected {what} without leading zeros")
-        while i < n and text[i].isdigit() and text[i].isascii():
+        while i < n and _digit(text[i]):
             i += 1
 
     def expect_labels() -> None:
@@ -229,15 +231,15 @@ def _diagnose(text: str) -> tuple[int, str]:
         expect_char("r", "expected 'r<robot>'")
         expect_int("a robot id")
         expect_char("(", "expected '(' before the duration")
-        if i >= n or not text[i].isdigit():
+        if i >= n or not _digit(text[i]):
             raise _Found(i, "expected a duration (integer or decimal, e.g. 5 or 4.20)")
-        while i < n and text[i].isdigit():
+        while i < n and _digit(text[i]):
             i += 1
         if i < n and text[i] == ".":
             i += 1
-            if i >= n or not text[i].isdigit():
+            if i >= n or not _digit(text[i]):
                 raise _Found(i, "expected digits after the decimal point")
-            while i < n and text[i].isdigit():
+            while i < n and _digit(text[i]):
                 i += 1
         expect_char(")", "expected ')' after the duration")
         expect_char(":", "expected ':' after the duration")
@@ -254,6 +256,10 @@ def _diagnose(text: str) -> tuple[int, str]:
     except _Found as f:
         return f.index + 1, f.what
     return 1, "malformed action"  # pragma: no cover - the regex and the scanner agree
+
+
+def _digit(c: str) -> bool:
+    return "0" <= c <= "9"
 
 
 class _Found(Exception):
@@ -303,11 +309,19 @@ def iter_read(path: str | os.PathLike) -> Iterator[Trajectory]:
     [2]
     """
     p = os.fspath(path)
-    with open(p, encoding="utf-8") as fh:  # universal newlines: CRLF reads as LF
-        try:
-            yield from _iter_lines(fh, p)
-        except UnicodeDecodeError as exc:
-            raise TrajlogError(p, None, None, f"not UTF-8 text: {exc}") from None
+    with open(p, "rb") as fh:
+        yield from _iter_lines((_decode(raw, p, n) for n, raw in enumerate(fh, 1)), p)
+
+
+def _decode(data: bytes, path: str, first_line: int = 1) -> str:
+    """UTF-8 text of ``data``; an undecodable byte is an error naming its line and column."""
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        before = data[:exc.start]
+        line = first_line + before.count(b"\n")
+        col = len(before[before.rfind(b"\n") + 1:].decode("utf-8", "replace")) + 1
+        raise TrajlogError(path, line, col, f"not UTF-8 text (byte {data[exc.start]:#04x})") from None
 
 
 @contextlib.contextmanager
@@ -332,22 +346,16 @@ def read(path: str | os.PathLike) -> list[Trajectory]:
     (2, 1, 8)
     """
     p = os.fspath(path)
-    try:
-        with open(p, encoding="utf-8") as fh:  # universal newlines: CRLF reads as LF
-            text = fh.read()
-    except UnicodeDecodeError as exc:
-        raise TrajlogError(p, None, None, f"not UTF-8 text: {exc}") from None
-    return loads(text, p)
+    with open(p, "rb") as fh:
+        return loads(_decode(fh.read(), p), p)
 
 
 def loads(text: str, path: str = "<string>") -> list[Trajectory]:
     """Parse log text held in memory (``path`` names it in errors).
 
-    The whole text is split into blocks and lines at C speed; a bad action sends the text to the
-    line-by-line reader, which locates it.
+    Lines end with LF or CRLF (a lone CR is not a line break). The whole text is split into blocks
+    and lines at C speed; a bad action sends the text to the line-by-line reader, which locates it.
     """
-    if "\r" in text:
-        text = text.replace("\r\n", "\n")
     if " " in text or "\t" in text or "\f" in text or "\v" in text or "\r" in text:
         text = "\n".join(line.rstrip(_TRAILING_WS) for line in text.split("\n"))
     get = _ActionCache().__getitem__
@@ -374,8 +382,9 @@ def format_duration(value: float) -> str:
     """
     if isinstance(value, Duration):
         return value.text
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise ValueError(f"duration must be a number, got {value!r}")
+    value = float(value)
     if not math.isfinite(value) or value < 0:
         raise ValueError(f"duration must be finite and >= 0, got {value!r}")
     if float(value).is_integer():
@@ -406,10 +415,10 @@ def format_action(a: Action) -> str:
     """
     for name in ("robot", "p_start", "p_end"):
         v = getattr(a, name)
-        if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+        if not _is_int(v) or v < 0:
             raise ValueError(f"{name} must be an integer >= 0, got {v!r} in {a!r}")
-    return (f"r{a.robot}({format_duration(a.duration)}):p{a.p_start}({_format_labels(a.y_start)}),"
-            f"p{a.p_end}({_format_labels(a.y_end)})")
+    return (f"r{int(a.robot)}({format_duration(a.duration)}):p{int(a.p_start)}({_format_labels(a.y_start)}),"
+            f"p{int(a.p_end)}({_format_labels(a.y_end)})")
 
 
 def dumps(trajectories: Iterable[Sequence[Sequence[Action]]]) -> str:
@@ -431,6 +440,12 @@ def write(trajectories: Iterable[Sequence[Sequence[Action]]], path: str | os.Pat
     write_text_atomic(path, dumps(trajectories))
 
 
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
 def write_text_atomic(path: str | os.PathLike, text: str) -> None:
     """Write ``text`` to ``path`` through a temporary file in the same folder and a rename, so a
     reader never sees a half-written file."""
@@ -439,6 +454,7 @@ def write_text_atomic(path: str | os.PathLike, text: str) -> None:
     try:
         with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
             fh.write(text)
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give what open() would
         os.replace(tmp, p)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -489,15 +505,18 @@ def _is_int(v: Any) -> bool:
     return isinstance(v, numbers.Integral) and not isinstance(v, bool)
 
 
-def _check_labels(labels: pd.DataFrame, n: int, where: str) -> pd.DataFrame:
-    """Validate a labels table against ``n`` trajectories (rows are reported as CSV lines, the
-    header being line 1); return it sorted by index with integer ``index`` and ``label``."""
+def _check_labels(labels: pd.DataFrame, n: int, where: str,
+                  lines: Sequence[int] | None = None) -> pd.DataFrame:
+    """Validate a labels table against ``n`` trajectories; return it sorted by index with integer
+    ``index`` and ``label``. Rows are reported by ``lines`` (their CSV line numbers), else as the
+    lines they would have in a written CSV (the header being line 1)."""
     for col in ("index", "label"):
         if col not in labels.columns:
             raise TrajlogError(where, None, None, f"missing required column {col!r} "
                                                   f"(columns: {', '.join(map(str, labels.columns))})")
     seen: dict[int, int] = {}
-    for row, (i, y) in enumerate(zip(labels["index"].tolist(), labels["label"].tolist(), strict=True), 2):
+    lines = range(2, len(labels) + 2) if lines is None else lines
+    for row, i, y in zip(lines, labels["index"].tolist(), labels["label"].tolist(), strict=True):
         if not _is_int(i) or not 0 <= i < n:
             raise TrajlogError(where, row, None,
                                f"index {i!r} is not a trajectory of the log (0..{n - 1})")
@@ -519,20 +538,27 @@ def _read_labels_csv(path: Path, n: int) -> pd.DataFrame:
     import pandas as pd
 
     where = str(path)
+    text = _decode(path.read_bytes(), where)
     try:
-        frame = pd.read_csv(path, dtype={"index": str, "label": str}, keep_default_na=False)
+        frame = pd.read_csv(io.StringIO(text), dtype={"index": str, "label": str},
+                            keep_default_na=False)
     except (ValueError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
         raise TrajlogError(where, None, None, f"not a CSV table: {exc}") from None
+    reader = csv.reader(io.StringIO(text, newline=""))
+    next(reader, None)
+    lines = [reader.line_num for row in reader if row]  # pandas skips blank lines too
+    if len(lines) != len(frame):  # pragma: no cover - the two CSV readers disagree
+        raise TrajlogError(where, None, None, "could not align CSV rows with their lines")
     for col in ("index", "label"):
         if col not in frame.columns:
             continue
         values = []
-        for row, text in enumerate(frame[col].tolist(), 2):
-            if not re.fullmatch(r"0|[1-9][0-9]*", str(text).strip()):
-                raise TrajlogError(where, row, None, f"{col} {text!r} is not an integer")
-            values.append(int(text))
+        for row, cell in zip(lines, frame[col].tolist(), strict=True):
+            if not re.fullmatch(r"0|[1-9][0-9]*", str(cell).strip()):
+                raise TrajlogError(where, row, None, f"{col} {cell!r} is not an integer")
+            values.append(int(cell))
         frame[col] = pd.Series(values, dtype=object)
-    return _check_labels(frame, n, where)
+    return _check_labels(frame, n, where, lines)
 
 
 def read_dataset(directory: str | os.PathLike) -> Dataset:
@@ -544,13 +570,31 @@ def read_dataset(directory: str | os.PathLike) -> Dataset:
     trajectories = read(d / LOG_NAME)
     labels = _read_labels_csv(d / LABELS_NAME, len(trajectories))
     try:
-        meta = json.loads((d / META_NAME).read_text(encoding="utf-8"))
+        meta = json.loads(_decode((d / META_NAME).read_bytes(), str(d / META_NAME)))
     except json.JSONDecodeError as exc:
         raise TrajlogError(str(d / META_NAME), exc.lineno, exc.colno, f"invalid JSON: {exc.msg}") \
             from None
     if not isinstance(meta, dict):
         raise TrajlogError(str(d / META_NAME), None, None, "expected a JSON object")
     return Dataset(trajectories, labels, meta, str(d))
+
+
+def _swap_in(new: Path, target: Path) -> None:
+    """Rename ``new`` to ``target``; an existing ``target`` is moved aside first and restored if
+    the second rename fails, so the old dataset survives any failure. (POSIX cannot rename over a
+    non-empty directory, so the target is briefly absent between the two renames.)"""
+    if not target.exists():
+        os.replace(new, target)
+        return
+    aside = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".old", dir=target.parent))
+    os.replace(target, aside / target.name)
+    try:
+        os.replace(new, target)
+    except BaseException:
+        os.replace(aside / target.name, target)
+        aside.rmdir()
+        raise
+    shutil.rmtree(aside)
 
 
 def write_dataset(directory: str | os.PathLike, trajectories: Sequence[Trajectory],
@@ -569,16 +613,11 @@ def write_dataset(directory: str | os.PathLike, trajectories: Sequence[Trajector
     d.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{d.name}.", suffix=".tmp", dir=d.parent))
     try:
+        os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes 0700; give what mkdir() would
         files = ((LOG_NAME, log_text), (LABELS_NAME, buf.getvalue()), (META_NAME, meta_text))
         for name, text in files:
             (tmp / name).write_text(text, encoding="utf-8", newline="")
-        if d.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{d.name}.", suffix=".old", dir=d.parent))
-            os.replace(d, old / d.name)
-            os.replace(tmp, d)
-            shutil.rmtree(old)
-        else:
-            os.replace(tmp, d)
+        _swap_in(tmp, d)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
