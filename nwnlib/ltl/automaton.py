@@ -144,17 +144,21 @@ class DFA:
 
     def code(self, letter: Collection[str]) -> int:
         """The letter's code; propositions outside ``props`` are ignored."""
+        if isinstance(letter, str):
+            raise TypeError(f"a letter is a set of propositions, got the string {letter!r}")
         return _code(self.props, letter)
 
     def step(self, state: int, letter: Collection[str]) -> int:
         """The state after reading ``letter`` (a set of proposition names) in ``state``."""
-        if not 0 <= state < self.n_states:
-            raise ValueError(f"no state {state!r} in {self!r}")
+        if isinstance(state, bool) or not isinstance(state, int) or not 0 <= state < self.n_states:
+            raise ValueError(f"no state {state!r} in {self!r} (states 0..{self.n_states - 1})")
         return self.table[state][self.code(letter)]
 
     def run(self, trace: Sequence[Collection[str]]) -> list[int]:
         """The states after each letter of ``trace``."""
         out, s = [], self.initial
+        if isinstance(trace, str):
+            raise TypeError("a trace is a sequence of sets of propositions, not a string")
         for letter in trace:
             s = self.table[s][self.code(letter)]
             out.append(s)

@@ -35,6 +35,12 @@ __all__ = ["holds", "check_trace"]
 
 def check_trace(trace: Sequence[Collection[str]]) -> tuple[frozenset[str], ...]:
     """The trace as a tuple of frozensets; an empty trace is an error (LTLf traces have n >= 1)."""
+    if isinstance(trace, str):
+        raise TypeError("a trace is a sequence of sets of propositions, not a string")
+    for i, w in enumerate(trace):
+        if isinstance(w, str):
+            raise TypeError(f"trace[{i}] is the string {w!r}; give a set of propositions, "
+                            f"e.g. {{{w!r}}}")
     letters = tuple(frozenset(w) for w in trace)
     if not letters:
         raise ValueError("an LTLf trace needs at least one position (got an empty trace)")
