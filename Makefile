@@ -65,9 +65,9 @@ lock: $(VENV)/bin/python
 bench: setup
 	@for b in benchmarks/bench_*.py; do echo "== $$b"; $(PY) $$b || exit 1; done
 
-# Strip outputs and execution counts from the committed notebooks.
+# Commit notebooks clean: outputs kept only in the cells nbval checks (# NBVAL_CHECK_OUTPUT).
 clean-notebooks: setup
-	$(BIN)/jupyter nbconvert --clear-output --inplace notebooks/*.ipynb
+	$(PY) scripts/clean_notebooks.py --execute notebooks/*.ipynb
 
 clean:
 	rm -rf build .pytest_cache .ruff_cache .hypothesis

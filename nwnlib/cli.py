@@ -1,7 +1,8 @@
 """The ``nwn`` command (argparse). ``nwn --help`` lists the commands; each lives in one function.
 
-Commands so far: ``env`` (inspect an environment file), ``log`` (check and summarise a trajectory
-log). Later issues add generate, replay, monitor, simulate, train, evaluate, detect, cases.
+Commands: ``env`` (inspect an environment file), ``log`` (check and summarise a trajectory log),
+``cases`` (the registered cases), ``generate`` (a dataset directory), ``replay`` (validate a log
+against the NWN model). Later issues add monitor, simulate, train, evaluate, detect.
 Errors in the user's input print ``nwn: error: ...`` naming the file and place, exit status 2.
 Nothing imports this module (DESIGN.md §10).
 """
@@ -10,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from collections import Counter
 from collections.abc import Sequence
@@ -73,6 +75,57 @@ def _cmd_log(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_cases(args: argparse.Namespace) -> int:
+    from .cases import CASES
+
+    if args.json:
+        print(json.dumps({c.name: {"normal": c.normal, "spurious": c.spurious, "kind": c.kind,
+                                   "description": c.description} for c in CASES.values()}, indent=2))
+        return 0
+    for c in CASES.values():
+        print(f"{c.name}  ({c.kind}): {c.description}")
+        print(f"  normal:   {c.normal}")
+        print(f"  spurious: {c.spurious}")
+    return 0
+
+
+def _cmd_generate(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from . import durations
+    from .generate import GeneratorParams, generate
+
+    params = GeneratorParams()
+    changes = {k: v for k, v in (("semantics", args.semantics), ("max_steps", args.max_steps),
+                                 ("noise_std", args.noise_std)) if v is not None}
+    if args.unguided:
+        changes["guided"] = False
+    params = dataclasses.replace(params, **changes)
+    table = durations.load(args.durations) if args.durations else None
+    data = generate(args.case, args.n, args.seed, env=args.env, params=params, durations=table,
+                    progress=not args.quiet)
+    data.write(args.out)
+    c = data.meta["counts"]
+    print(f"{args.out}: {len(data.trajectories)} trajectories ({c['label_0']} normal, "
+          f"{c['label_1']} spurious), mean {data.meta['mean_steps']} steps, "
+          f"{c.get('relabelled', 0)} relabelled", file=sys.stderr)
+    return 0
+
+
+def _cmd_replay(args: argparse.Namespace) -> int:
+    from . import trajlog
+    from .env import load
+    from .replay import replay, to_csv_rows
+
+    results = replay(load(args.env), args.mission, trajlog.read(args.log), args.semantics,
+                     args.strict_end)
+    for line in to_csv_rows(results):
+        print(line)
+    ok = sum(r.accepted for r in results)
+    print(f"{ok}/{len(results)} trajectories accepted", file=sys.stderr)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="nwn",
@@ -93,6 +146,38 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("log", metavar="LOG", help="trajectory log file")
     p.add_argument("--frame", metavar="CSV", help="also write one row per action to CSV")
     p.set_defaults(func=_cmd_log)
+
+    p = sub.add_parser("cases", help="list the registered cases with their missions")
+    p.add_argument("--json", action="store_true", help="print JSON instead of text")
+    p.set_defaults(func=_cmd_cases)
+
+    p = sub.add_parser("generate", help="generate a labelled dataset directory for a case",
+                       description="Simulate the NWN of a case with the random policy and write "
+                                   "trajectories.txt, labels.csv and meta.json (DESIGN.md §5).")
+    p.add_argument("--case", required=True, help="a registered case (see `nwn cases`)")
+    p.add_argument("--n", type=int, required=True, help="number of trajectories (even)")
+    p.add_argument("--seed", type=int, required=True, help="dataset seed")
+    p.add_argument("--env", default="shopping_mall", help="environment YAML or shipped name")
+    p.add_argument("--semantics", choices=["post", "renew"], help="observation semantics (post)")
+    p.add_argument("--durations", metavar="TABLE", help="duration table JSON from `nwn simulate`")
+    p.add_argument("--max-steps", type=int, help="step limit of a run (200)")
+    p.add_argument("--noise-std", type=float, help="multiplicative duration noise std (0.1)")
+    p.add_argument("--unguided", action="store_true",
+                   help="no dead-end guidance: avoid traps only")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--out", required=True, help="dataset directory to write")
+    p.set_defaults(func=_cmd_generate)
+
+    p = sub.add_parser("replay", help="check a log against the NWN model of an environment and mission",
+                       description="Replay every trajectory; CSV on stdout: index,accepted,"
+                                   "first_illegal_step,reason.")
+    p.add_argument("--env", required=True, help="environment YAML or shipped name")
+    p.add_argument("--mission", required=True, help="LTLf mission formula")
+    p.add_argument("--semantics", choices=["post", "renew"], default="post")
+    p.add_argument("--strict-end", action="store_true",
+                   help="a step after the mission is first satisfied is illegal")
+    p.add_argument("log", metavar="LOG", help="trajectory log file")
+    p.set_defaults(func=_cmd_replay)
     return parser
 
 
@@ -101,7 +186,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.func(args)
-    except (ValueError, FileNotFoundError, KeyError) as exc:
+    except BrokenPipeError:  # e.g. `nwn cases | head`: the reader left; not an error of ours
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
+    except (ValueError, FileNotFoundError, KeyError, RuntimeError) as exc:
         msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
         print(f"nwn: error: {msg}", file=sys.stderr)
         return 2

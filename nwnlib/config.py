@@ -16,7 +16,10 @@ from typing import Any, Literal, TypeVar, get_args, get_origin, get_type_hints
 
 import yaml
 
-__all__ = ["ConfigError", "EnvironmentParams", "Params", "from_mapping", "load_params"]
+from .generate import GeneratorParams, LowLevelParams
+
+__all__ = ["ConfigError", "EnvironmentParams", "GeneratorParams", "LowLevelParams", "Params",
+           "from_mapping", "load_params"]
 
 T = TypeVar("T")
 
@@ -47,6 +50,7 @@ class Params:
     scale: Literal["full", "smoke"] = "smoke"
     seed: int = 0
     environment: EnvironmentParams = field(default_factory=EnvironmentParams)
+    generator: GeneratorParams = field(default_factory=GeneratorParams)
 
 
 def from_mapping(cls: type[T], data: Any, source: str = "<params>", key: str = "") -> T:
@@ -54,10 +58,11 @@ def from_mapping(cls: type[T], data: Any, source: str = "<params>", key: str = "
 
     >>> from_mapping(Params, {"scale": "full", "environment": {"name": "shopping_mall"}}).scale
     'full'
-    >>> from_mapping(Params, {"sclae": "full"})
-    Traceback (most recent call last):
-    ...
-    nwnlib.config.ConfigError: <params>: sclae: unknown key (expected one of: environment, scale, seed)
+    >>> try:
+    ...     from_mapping(Params, {"sclae": "full"})
+    ... except ConfigError as exc:
+    ...     print(exc.key, "|", exc.message)
+    sclae | unknown key (expected one of: environment, generator, scale, seed)
     """
     if not isinstance(data, dict):
         raise ConfigError(source, key, f"expected a mapping, got {data!r}")
@@ -73,7 +78,10 @@ def from_mapping(cls: type[T], data: Any, source: str = "<params>", key: str = "
             values[name] = _coerce(hints[name], data[name], source, _join(key, name))
         elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
             raise ConfigError(source, _join(key, name), "missing required key")
-    return cls(**values)
+    try:
+        return cls(**values)
+    except ValueError as exc:  # a dataclass's own __post_init__ check
+        raise ConfigError(source, key, str(exc)) from None
 
 
 def _join(key: str, name: Any) -> str:

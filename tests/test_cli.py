@@ -17,7 +17,7 @@ def test_console_script_help_lists_commands():
     out = subprocess.run([sys.executable, "-m", "nwnlib.cli", "--help"], capture_output=True,
                          text=True, check=True).stdout
     assert "usage: nwn" in out
-    for command in ("env", "log"):
+    for command in ("env", "log", "cases", "generate", "replay"):
         assert f"    {command} " in out
 
 
