@@ -12,10 +12,33 @@ generator:             # nwnlib.generate.GeneratorParams
   max_attempts_factor: 50
   relabelled_share: 0.5
   low_level:
-    variants: [slow, fast, crowding]
+    variants: [slow, fast, slowdown, crowding]
     slow_factor: 1.6
     fast_factor: 0.6
     anomalous_robots: 1
     nominal_capacity: 2
     start_capacity: 4
     crowding_capacity: 4
+lowlevel:              # nwnlib.lowlevel.SimulationParams: VMAS + OMPL RRT* + potential fields
+  robot_radius: 0.035  # m
+  max_speed: 0.1       # m/s; puts the mall's moves (0.3-0.9 m) in the authors' 4-9 s range
+  u_multiplier: 1.0    # actuator gain (VMAS default)
+  dt: 0.1              # s (VMAS default)
+  k_att: 3.0           # potential field: attraction to the waypoint
+  k_damp: 2.0          #   velocity damping
+  k_robot: 1.5         #   robot-robot repulsion at contact
+  k_swirl: 0.6         #   its tangential share (breaks head-on symmetry)
+  robot_range: 0.12    #   m, centre distance below which robots repel
+  k_wall: 1.0          #   wall repulsion at contact
+  wall_range: 0.05     #   m, surface distance below which walls repel
+  waypoint_reach: 0.03 # m, a waypoint is passed within this,
+  waypoint_tol: 0.07   #   or within this with a clear run to the next one
+  lane: 0.04           # m, interior waypoints keep right
+  goal_tol: 0.02       # m, arrival at the parking slot
+  slot_spacing: 0.125  # m, parking slots around each goal point
+  time_limit: 60.0     # s, a move not finished by then is a reported failure
+  clearance: 0.01      # m, added to the radius when walls are inflated for planning
+  planner_iterations: 1500
+  repeats: 32          # duration-table samples per directed move
+  traffic: 3           # other robots moving during each sample
+  jitter: 0.01         # m, start-position noise

@@ -2,7 +2,9 @@
 
 Commands: ``env`` (inspect an environment file), ``log`` (check and summarise a trajectory log),
 ``cases`` (the registered cases), ``generate`` (a dataset directory), ``replay`` (validate a log
-against the NWN model). Later issues add monitor, simulate, train, evaluate, detect.
+against the NWN model), ``simulate`` (VMAS duration tables and replays), ``train``,
+``evaluate``, ``detect`` (the Transformer detector), ``authors-dataset`` (a dataset directory
+from a published log).
 Errors in the user's input print ``nwn: error: ...`` naming the file and place, exit status 2.
 Nothing imports this module (DESIGN.md §10).
 """
@@ -102,8 +104,14 @@ def _cmd_generate(args: argparse.Namespace) -> int:
         changes["guided"] = False
     params = dataclasses.replace(params, **changes)
     table = durations.load(args.durations) if args.durations else None
+    profiles = {}
+    for spec in args.profile_table or []:
+        name, _, path = spec.partition("=")
+        if not path:
+            raise ValueError(f"--profile-table {spec!r}: expected PROFILE=TABLE, e.g. slow=slow.json")
+        profiles[name] = durations.load(path)
     data = generate(args.case, args.n, args.seed, env=args.env, params=params, durations=table,
-                    progress=not args.quiet)
+                    profile_tables=profiles, progress=not args.quiet)
     data.write(args.out)
     c = data.meta["counts"]
     print(f"{args.out}: {len(data.trajectories)} trajectories ({c['label_0']} normal, "
@@ -123,6 +131,136 @@ def _cmd_replay(args: argparse.Namespace) -> int:
         print(line)
     ok = sum(r.accepted for r in results)
     print(f"{ok}/{len(results)} trajectories accepted", file=sys.stderr)
+    return 0
+
+
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from .env import load
+    from .lowlevel import SimulationParams
+
+    env = load(args.env)
+    params = SimulationParams()
+    if args.repeats is not None:
+        params = dataclasses.replace(params, repeats=args.repeats)
+    if args.replay:
+        from . import trajlog
+        from .lowlevel.render import render_gif
+        from .lowlevel.simulate import Simulator
+
+        trajs = trajlog.read(args.replay)
+        if not 0 <= args.index < len(trajs):
+            raise ValueError(f"{args.replay}: no trajectory {args.index} (it has {len(trajs)})")
+        profiles = {}
+        for spec in args.robot_profile or []:
+            rid, _, name = spec.partition("=")
+            if not rid.startswith("r") or not rid[1:].isdigit() or not name:
+                raise ValueError(f"--robot-profile {spec!r}: expected r<id>=<profile>, e.g. r2=slow")
+            profiles[int(rid[1:])] = name
+        sim = Simulator(env, params, args.seed)
+        if args.gif:
+            n = render_gif(sim, trajs[args.index], args.gif, frame_every=args.frame_every,
+                           profiles=profiles)
+            print(f"{args.gif}: {n} frames", file=sys.stderr)
+        else:
+            out = sim.execute(trajs[args.index], profiles=profiles)
+            for k, (step, ds) in enumerate(zip(trajs[args.index], out.durations, strict=True)):
+                print(" ".join(f"r{a.robot} p{a.p_start}->p{a.p_end} {d:.2f}s (log {a.duration})"
+                               for a, d in zip(step, ds, strict=True)) + f"  [step {k}]")
+        return 0
+    if not args.out:
+        raise ValueError("nwn simulate: give --out TABLE (a duration table) or --replay LOG")
+    from . import durations
+    from .lowlevel.simulate import duration_table
+
+    table = duration_table(env, params, args.seed, args.profile, progress=not args.quiet)
+    durations.save(table, args.out)
+    print(f"{args.out}: {len(table.moves)} moves x {params.repeats} repeats, profile "
+          f"{args.profile}, {len(table.meta['failures'])} failures", file=sys.stderr)
+    return 0
+
+
+def _model_config(spec: str | None):
+    from .model import CONFIGS, ModelConfig
+
+    if spec is None:
+        return CONFIGS["paper"]
+    if spec in CONFIGS:
+        return CONFIGS[spec]
+    import yaml
+
+    from .config import from_mapping
+
+    try:
+        data = yaml.safe_load(open(spec, encoding="utf-8"))
+    except FileNotFoundError:
+        raise ValueError(f"--config {spec!r}: neither a named configuration "
+                         f"({', '.join(CONFIGS)}) nor a YAML file") from None
+    return from_mapping(ModelConfig, data, spec)
+
+
+def _cmd_train(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from . import train, trajlog
+
+    data = trajlog.read_dataset(args.data)
+    tc = train.TrainConfig(seed=args.seed)
+    if args.epochs is not None:
+        tc = dataclasses.replace(tc, epochs=args.epochs)
+    result = train.fit(data.trajectories, data.y, _model_config(args.config), tc,
+                       progress=not args.quiet)
+    test = train.evaluate(result, data.trajectories, data.y)
+    extra = {"data": str(args.data), "dataset_hash": train.dataset_hash(data.trajectories),
+             "test_indices": list(result.split.test), "test_metrics": test,
+             "split": {"train": len(result.split.train), "val": len(result.split.val),
+                       "test": len(result.split.test), "duplicates": result.split.duplicates,
+                       "conflicts": result.split.conflicts}}
+    train.save_checkpoint(args.out, result, tc, extra)
+    trajlog.write_text_atomic(f"{args.out}.curves.csv", train.curves_csv(result.history))
+    print(json.dumps({"test": test, "threshold": result.threshold, "best_epoch": result.best_epoch,
+                      "epochs": len(result.history), "seconds": round(result.seconds, 2),
+                      **{k: v for k, v in extra.items() if k == "split"}}, indent=2))
+    return 0
+
+
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    from . import train, trajlog
+
+    model, vocab, threshold, ck = train.load_checkpoint(args.model)
+    data = trajlog.read_dataset(args.data)
+    idx = list(range(len(data.trajectories)))
+    if args.split == "test":
+        if ck["extra"].get("dataset_hash") != train.dataset_hash(data.trajectories):
+            raise ValueError(f"--split test: {args.data} is not the dataset {args.model} was "
+                             "trained on (use --split all)")
+        idx = list(ck["extra"]["test_indices"])
+    p = train.predict(model, [data.trajectories[i] for i in idx], vocab)
+    print(json.dumps(train.metrics([data.y[i] for i in idx], p, threshold), indent=2))
+    return 0
+
+
+def _cmd_detect(args: argparse.Namespace) -> int:
+    from . import train, trajlog
+
+    model, vocab, threshold, _ = train.load_checkpoint(args.model)
+    trajs = trajlog.read(args.log)
+    p = train.predict(model, trajs, vocab)
+    print("index,score,label")
+    for i, s in enumerate(p):
+        print(f"{i},{s:.6f},{int(s >= threshold)}")
+    return 0
+
+
+def _cmd_authors_dataset(args: argparse.Namespace) -> int:
+    from . import authors
+
+    if (args.preset is None) == (args.segments is None):
+        raise ValueError("give exactly one of --preset NAME and --segments A:B=L,...")
+    segments = authors.preset(args.preset) if args.preset else authors.parse_segments(args.segments)
+    out = authors.build(args.file, segments, args.out, source=args.preset or str(args.file))
+    print(f"{out}: {sum(b - a for a, b, _, _ in segments)} trajectories", file=sys.stderr)
     return 0
 
 
@@ -160,6 +298,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--env", default="shopping_mall", help="environment YAML or shipped name")
     p.add_argument("--semantics", choices=["post", "renew"], help="observation semantics (post)")
     p.add_argument("--durations", metavar="TABLE", help="duration table JSON from `nwn simulate`")
+    p.add_argument("--profile-table", action="append", metavar="PROFILE=TABLE",
+                   help="low_level: the anomalous robot's table, e.g. slow=slow.json (repeatable)")
     p.add_argument("--max-steps", type=int, help="step limit of a run (200)")
     p.add_argument("--noise-std", type=float, help="multiplicative duration noise std (0.1)")
     p.add_argument("--unguided", action="store_true",
@@ -178,6 +318,58 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a step after the mission is first satisfied is illegal")
     p.add_argument("log", metavar="LOG", help="trajectory log file")
     p.set_defaults(func=_cmd_replay)
+
+    p = sub.add_parser("simulate", help="measure a duration table in VMAS, or replay a trajectory",
+                       description="Low-level simulation (VMAS + OMPL RRT* + potential fields): "
+                                   "a duration table of every directed move (--out), or a replay "
+                                   "of one logged trajectory (--replay, optionally --gif).")
+    p.add_argument("--env", default="shopping_mall", help="environment YAML or shipped name")
+    p.add_argument("--out", metavar="TABLE", help="duration table JSON to write")
+    p.add_argument("--repeats", type=int, help="samples per directed move (32)")
+    p.add_argument("--profile", default="nominal", help="profile of the measured robot: "
+                   "nominal, slow, fast")
+    p.add_argument("--seed", type=int, default=0, help="planner and sampling seed")
+    p.add_argument("--replay", metavar="LOG", help="replay a trajectory of this log")
+    p.add_argument("--index", type=int, default=0, help="which trajectory of --replay (0)")
+    p.add_argument("--gif", metavar="OUT.gif", help="write the replay as an animated GIF")
+    p.add_argument("--frame-every", type=int, default=5, help="simulation steps per GIF frame")
+    p.add_argument("--robot-profile", action="append", metavar="rID=PROFILE",
+                   help="anomaly profile of one robot in the replay, e.g. r2=slow")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_simulate)
+
+    p = sub.add_parser("train", help="train a detector on a dataset directory",
+                       description="Split 80/10/10 (stratified, seeded, no trajectory in two "
+                                   "splits), train, pick the threshold on validation, report the "
+                                   "test metrics as JSON; writes MODEL and MODEL.curves.csv.")
+    p.add_argument("--data", required=True, help="dataset directory (log + labels.csv)")
+    p.add_argument("--config", help="paper (default), onehot, raw, mean_pool, reduced_heads, "
+                   "increased_heads, or a YAML file of ModelConfig keys")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--epochs", type=int, help="maximum epochs (60)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--out", required=True, help="checkpoint file to write")
+    p.set_defaults(func=_cmd_train)
+
+    p = sub.add_parser("evaluate", help="metrics of a detector on a dataset directory (JSON)")
+    p.add_argument("--model", required=True)
+    p.add_argument("--data", required=True)
+    p.add_argument("--split", choices=["all", "test"], default="all",
+                   help="all trajectories, or the test split of the training run")
+    p.set_defaults(func=_cmd_evaluate)
+
+    p = sub.add_parser("detect", help="score every trajectory of a log (CSV: index,score,label)")
+    p.add_argument("--model", required=True)
+    p.add_argument("log", metavar="LOG")
+    p.set_defaults(func=_cmd_detect)
+
+    p = sub.add_parser("authors-dataset", help="a dataset directory from an authors' log and "
+                       "its label segments")
+    p.add_argument("file", metavar="FILE", help="one of the authors' published logs")
+    p.add_argument("--preset", help="segments of a published file, e.g. ShoppingMall/Dataset2")
+    p.add_argument("--segments", help="segments as START:END=LABEL,..., e.g. 0:1000=0,1000:2000=1")
+    p.add_argument("--out", required=True, help="dataset directory to write")
+    p.set_defaults(func=_cmd_authors_dataset)
     return parser
 
 

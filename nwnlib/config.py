@@ -17,9 +17,10 @@ from typing import Any, Literal, TypeVar, get_args, get_origin, get_type_hints
 import yaml
 
 from .generate import GeneratorParams, LowLevelParams
+from .lowlevel.params import SimulationParams
 
 __all__ = ["ConfigError", "EnvironmentParams", "GeneratorParams", "LowLevelParams", "Params",
-           "from_mapping", "load_params"]
+           "SimulationParams", "from_mapping", "load_params"]
 
 T = TypeVar("T")
 
@@ -51,6 +52,7 @@ class Params:
     seed: int = 0
     environment: EnvironmentParams = field(default_factory=EnvironmentParams)
     generator: GeneratorParams = field(default_factory=GeneratorParams)
+    lowlevel: SimulationParams = field(default_factory=SimulationParams)
 
 
 def from_mapping(cls: type[T], data: Any, source: str = "<params>", key: str = "") -> T:
@@ -62,7 +64,7 @@ def from_mapping(cls: type[T], data: Any, source: str = "<params>", key: str = "
     ...     from_mapping(Params, {"sclae": "full"})
     ... except ConfigError as exc:
     ...     print(exc.key, "|", exc.message)
-    sclae | unknown key (expected one of: environment, generator, scale, seed)
+    sclae | unknown key (expected one of: environment, generator, lowlevel, scale, seed)
     """
     if not isinstance(data, dict):
         raise ConfigError(source, key, f"expected a mapping, got {data!r}")

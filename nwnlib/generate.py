@@ -9,8 +9,10 @@
   true, one fewer normal-mission run made) while relabelled runs fill at most
   ``relabelled_share`` of the label-0 half; further ones are counted and dropped;
 * **low_level** runs all follow the normal mission; spurious ones carry an execution anomaly:
-  ``slow``/``fast`` (one or more robots' durations scaled) or ``crowding`` (place capacities
-  raised above the nominal ones; kept only if some place really exceeds its nominal capacity).
+  ``slow``/``fast`` (one or more robots' durations scaled, or drawn from the simulator's
+  slow/fast profile tables), ``slowdown`` (the same robot turns slow after its first 1–3
+  moves: a mid-mission fault) or ``crowding`` (place capacities raised above the nominal ones;
+  kept only if some place really exceeds its nominal capacity).
 
 Durations: each action's duration is the move's nominal duration (environment) times the class
 and anomaly factors, times a seeded multiplicative noise ``max(0.05, N(1, noise_std))``, written
@@ -51,7 +53,7 @@ LABEL_COLUMNS = ("index", "label", "case", "variant", "source", "relabelled", "s
 class LowLevelParams:
     """Anomalies of the ``low_level`` case (``params.yaml`` section ``generator.low_level``)."""
 
-    variants: tuple[str, ...] = ("slow", "fast", "crowding")
+    variants: tuple[str, ...] = ("slow", "fast", "slowdown", "crowding")
     slow_factor: float = 1.6          # duration multiplier of a slow robot
     fast_factor: float = 0.6          # duration multiplier of an over-fast robot
     anomalous_robots: int = 1         # robots carrying a slow/fast anomaly in one run
@@ -60,9 +62,10 @@ class LowLevelParams:
     crowding_capacity: int = 4        # capacities of the crowding variant
 
     def __post_init__(self) -> None:
-        bad = [v for v in self.variants if v not in ("slow", "fast", "crowding")]
+        bad = [v for v in self.variants if v not in ("slow", "fast", "slowdown", "crowding")]
         if bad or not self.variants:
-            raise ValueError(f"low_level.variants: expected some of slow, fast, crowding, got {bad}")
+            raise ValueError("low_level.variants: expected some of slow, fast, slowdown, crowding, "
+                             f"got {bad}")
 
 
 @dataclass(frozen=True)
@@ -180,12 +183,22 @@ class _Durations:
         self.nominal = dict(env.moves)
         self.ids = {p: env.place_id(p) for p in env.places}
 
-    def make(self, factors: Mapping[int, float] | None = None):
-        factors = factors or {}
+    def make(self, factors: Mapping[int, float] | None = None,
+             tables: Mapping[int, DurationTable] | None = None, nominal_moves: int = 0):
+        """The duration function of one run: robot index -> duration factor (``factors``) or
+        its own measured table (``tables``), applied after the robot's first ``nominal_moves``
+        moves (0: from the start; > 0: a mid-mission anomaly)."""
+        factors, tables = factors or {}, tables or {}
         table, noise, nominal, ids, cf = self.table, self.noise, self.nominal, self.ids, self.class_factor
+        moves_done: dict[int, int] = {}
 
         def duration(robot: int, a: str, b: str, rng: random.Random) -> float:
-            f = factors.get(robot, 1.0)
+            done = moves_done[robot] = moves_done.get(robot, 0) + 1
+            anomalous = done > nominal_moves
+            f = factors.get(robot, 1.0) if anomalous else 1.0
+            own = tables.get(robot) if anomalous else None
+            if own is not None:
+                return _two_decimals(own.sample(ids[a], ids[b], rng))
             if table is not None:
                 return _two_decimals(table.sample(ids[a], ids[b], rng) * f)
             base = nominal[(a, b)] * cf[robot] * f
@@ -198,8 +211,13 @@ class _Durations:
 
 def generate(case: str | Case, n: int, seed: int, env: Environment | str = "shopping_mall",
              params: GeneratorParams | None = None, durations: DurationTable | None = None,
+             profile_tables: Mapping[str, DurationTable] | None = None,
              progress: bool = False) -> Dataset:
     """Generate a balanced dataset of ``n`` runs of ``case`` (see the module docstring).
+
+    ``durations`` is the nominal duration table (else nominal x noise); for ``low_level``,
+    ``profile_tables`` (``{"slow": table, "fast": table}``, measured by the simulator) give the
+    anomalous robot's durations instead of the ``slow_factor``/``fast_factor`` scaling.
 
     >>> d = generate("forbidden_zone", 4, seed=0)
     >>> [row["label"] for row in d.labels], d.meta["counts"]["label_1"]
@@ -211,6 +229,11 @@ def generate(case: str | Case, n: int, seed: int, env: Environment | str = "shop
     p = params or GeneratorParams()
     e = load_env(env) if isinstance(env, str) else env
     dur = _Durations(e, durations, p.noise_std)
+    profile_tables = dict(profile_tables or {})
+    for name, t in profile_tables.items():
+        if name not in ("slow", "fast"):
+            raise ValueError(f"profile_tables: expected the profiles slow and/or fast, got {name!r}")
+        _Durations(e, t, 0.0)  # checks that the table covers every move
     normal_dfa = ltl.to_dfa(c.normal_formula)
     half = n // 2
     counts: Counter[str] = Counter()
@@ -272,15 +295,20 @@ def generate(case: str | Case, n: int, seed: int, env: Environment | str = "shop
             else:
                 k = min(ll.anomalous_robots, e.n_robots)
                 robots = sorted(rng.sample(range(e.n_robots), k))
-                f = ll.slow_factor if variant == "slow" else ll.fast_factor
-                run = simulate(normal_net, rng, p.max_steps, dur.make(dict.fromkeys(robots, f)))
+                kind = "slow" if variant in ("slow", "slowdown") else "fast"
+                f = ll.slow_factor if kind == "slow" else ll.fast_factor
+                before = rng.randint(1, 3) if variant == "slowdown" else 0
+                measured = profile_tables.get(kind)
+                run = simulate(normal_net, rng, p.max_steps, dur.make(
+                    dict.fromkeys(robots, f), dict.fromkeys(robots, measured) if measured else None,
+                    nominal_moves=before))
                 if not keep(run, "anomalous"):
                     continue
                 moved = [i for i, st in enumerate(run.steps) if any(m.robot in robots for m in st.moves)]
-                if not moved:
+                if len(moved) <= before:
                     counts["anomaly_never_moved"] += 1
                     continue
-                step_i, robot = moved[0], e.robots[robots[0]].id
+                step_i, robot = moved[before], e.robots[robots[0]].id
             counts[f"variant_{variant}"] += 1
             rows_1.append(row(_trajectory(e, run), 1, variant, "normal", s, violation=step_i,
                               robot=robot))
@@ -326,7 +354,8 @@ def generate(case: str | Case, n: int, seed: int, env: Environment | str = "shop
         "seed": seed,
         "n": n,
         "generator": asdict(p),
-        "durations": "nominal x noise" if durations is None else dict(durations.meta),
+        "durations": "nominal x noise" if durations is None else _table_meta(durations),
+        "profile_tables": {k: _table_meta(t) for k, t in profile_tables.items()},
         "guidance": {"normal": normal_net.guidance},
         "counts": {"label_0": len(rows_0), "label_1": len(rows_1),
                    "relabelled": counts["relabelled"],
@@ -336,6 +365,10 @@ def generate(case: str | Case, n: int, seed: int, env: Environment | str = "shop
         "nwnlib_version": __version__,
     }
     return Dataset(trajectories, labels, meta)
+
+
+def _table_meta(table: DurationTable) -> dict[str, Any]:
+    return {k: v for k, v in table.meta.items() if k != "params"}
 
 
 def _first_crowding(env: Environment, run: Run, nominal: Mapping[str, int]

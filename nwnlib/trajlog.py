@@ -51,6 +51,7 @@ __all__ = [
     "dumps",
     "iter_read",
     "loads",
+    "observations",
     "parse_action",
     "read",
     "read_dataset",
@@ -459,6 +460,36 @@ def write_text_atomic(path: str | os.PathLike, text: str) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+# -- observations ----------------------------------------------------------------------------
+def observations(trajectory: Sequence[Sequence[Action]], start: dict[int, frozenset[str]],
+                 semantics: str = "post") -> list[frozenset[str]]:
+    """The observation trace of a logged trajectory (DESIGN.md §4), from the labels of every
+    robot's start place (``start``: robot id -> labels) and the actions' labels:
+    ``post`` — labels of every robot's place after the step; ``renew`` — labels of every
+    robot's place before the step plus the movers' destinations.
+
+    >>> t = loads("r1(5):p9(y4),p6(y3)\\n")[0]
+    >>> [sorted(y) for y in observations(t, {1: frozenset({"y4"}), 2: frozenset({"y4"})})]
+    [['y3', 'y4']]
+    """
+    if semantics not in ("post", "renew"):
+        raise ValueError(f"unknown semantics {semantics!r} (expected post or renew)")
+    where = dict(start)
+    out = []
+    for k, step in enumerate(trajectory):
+        for a in step:
+            if a.robot not in where:
+                raise ValueError(f"step {k}: robot r{a.robot} has no start labels")
+        if semantics == "renew":
+            seen = frozenset().union(*where.values(), *(a.y_end for a in step))
+        for a in step:
+            where[a.robot] = a.y_end
+        if semantics == "post":
+            seen = frozenset().union(*where.values())
+        out.append(seen)
+    return out
 
 
 # -- tables ----------------------------------------------------------------------------------

@@ -172,8 +172,8 @@ def test_low_level_anomalies(name, semantics):
     d, ll = dataset(name, semantics), LowLevelParams()
     nominal = nominal_capacity(ll)
     variants = Counter(r["variant"] for r in d.labels if r["label"] == 1)
-    assert set(variants) == {"slow", "fast", "crowding"}, variants
-    ratios: dict[str, list[float]] = {"slow": [], "fast": [], "nominal": []}
+    assert set(variants) == set(ll.variants) == {"slow", "fast", "slowdown", "crowding"}, variants
+    ratios: dict[str, list[float]] = {"slow": [], "fast": [], "nominal": [], "slowdown": []}
     for traj, row in zip(d.trajectories, d.labels, strict=True):
         occ = occupancies(ENV, traj)
         over = [i for i, (post, _) in enumerate(occ) if any(n > nominal[p] for p, n in post.items())]
@@ -190,17 +190,22 @@ def test_low_level_anomalies(name, semantics):
         assert not over, (row, over)  # nominal net: never over the nominal capacities
         if semantics == "renew":
             assert all(n <= nominal[p] for _, renew in occ for p, n in renew.items())
-        for step in traj:
+        for k, step in enumerate(traj):
             for a in step:
                 r = float(a.duration) / ENV.duration(f"p{a.p_start}", f"p{a.p_end}")
                 key = row["variant"] if a.robot == row["anomalous_robot"] else "nominal"
+                if key == "slowdown" and k < row["violation_step"]:
+                    key = "nominal"  # a mid-mission fault: nominal before the violation step
                 ratios[key].append(r)
+        moved = [i for i, st in enumerate(traj) if any(a.robot == row["anomalous_robot"] for a in st)]
         if row["variant"] in ("slow", "fast"):
-            moved = [i for i, st in enumerate(traj) if any(a.robot == row["anomalous_robot"] for a in st)]
             assert moved[0] == row["violation_step"]
+        if row["variant"] == "slowdown":  # slowed after 1-3 nominal moves
+            assert row["violation_step"] in moved[1:4], (moved, row)
     mean = {k: statistics.fmean(v) for k, v in ratios.items()}
     print(f"\n{semantics}: mean duration / nominal duration: {mean}")
     assert mean["slow"] > 1.2 and mean["fast"] < 0.8 and 0.9 < mean["nominal"] < 1.1
+    assert mean["slowdown"] > 1.2
 
 
 def test_mutual_exclusion_is_impossible_under_renew():
@@ -385,10 +390,12 @@ def test_durations_drawn_from_the_table(tmp_path):
         assert d.meta["durations"]["profile"] == "x2x3"
         drawn = Counter()
         for traj, row in zip(d.trajectories, d.labels, strict=True):
-            f = {"slow": ll.slow_factor, "fast": ll.fast_factor}.get(row["variant"], 1.0)
-            for a in (a for step in traj for a in step):
+            f = {"slow": ll.slow_factor, "fast": ll.fast_factor,
+                 "slowdown": ll.slow_factor}.get(row["variant"], 1.0)
+            for i, a in ((i, a) for i, step in enumerate(traj) for a in step):
                 s = ENV.duration(f"p{a.p_start}", f"p{a.p_end}")
-                k = f if a.robot == row["anomalous_robot"] else 1.0
+                late = row["variant"] != "slowdown" or i >= row["violation_step"]
+                k = f if a.robot == row["anomalous_robot"] and late else 1.0
                 allowed = {round(m * s * k, 2) for m in (2.0, 3.0)}
                 assert float(a.duration) in allowed, (a, allowed)
                 drawn[round(float(a.duration) / (s * k))] += 1

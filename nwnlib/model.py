@@ -1,0 +1,116 @@
+"""The Transformer classifier of trajectories (paper §III-E, DESIGN.md §7).
+
+Tokens (``encoding.py``) go through a linear projection to ``d_model`` (256), a Transformer
+encoder (``heads`` heads, GELU feed-forward of width ``ff``, ``layers`` layers, padding mask),
+max pooling over the real tokens (mean as an ablation), and an MLP head of two linear layers
+with GELU, giving one logit (the sigmoid of it is the probability of *spurious*; training uses
+``BCEWithLogitsLoss`` on the logit). The robot and place embeddings are trained with the rest
+(the authors' notebook detached them; the paper trains them).
+
+The paper's ablations are configurations (:data:`CONFIGS`): ``onehot`` and ``raw`` encodings,
+``mean_pool``, ``reduced_heads`` (fewer heads and layers), ``increased_heads`` (so many heads that
+each has 2 dimensions).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Literal
+
+import torch
+from torch import nn
+
+from .encoding import EMBED, Batch, Vocabulary, duration_angle, sinusoidal
+
+__all__ = ["CONFIGS", "Detector", "ModelConfig"]
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """Architecture (``params.yaml`` section ``model``)."""
+
+    encoding: Literal["learned", "onehot", "raw"] = "learned"
+    d_model: int = 256
+    heads: int = 4
+    layers: int = 2
+    ff: int = 512
+    dropout: float = 0.1
+    pool: Literal["max", "mean"] = "max"
+    head_hidden: int = 128
+
+    def __post_init__(self) -> None:
+        if self.d_model % self.heads:
+            raise ValueError(f"d_model {self.d_model} is not a multiple of heads {self.heads}")
+
+
+CONFIGS: dict[str, ModelConfig] = {
+    "paper": ModelConfig(),
+    "onehot": ModelConfig(encoding="onehot"),
+    "raw": ModelConfig(encoding="raw"),
+    "mean_pool": ModelConfig(pool="mean"),
+    "reduced_heads": ModelConfig(heads=1, layers=1),
+    "increased_heads": ModelConfig(heads=128),
+}
+
+
+class Detector(nn.Module):
+    """The classifier; ``forward(batch)`` gives logits ``(B,)``.
+
+    >>> from nwnlib.trajlog import loads
+    >>> t = loads("r1(5):p9(y4),p6(y3)\\nr1(9):p6(y3),p3(y1)\\n")
+    >>> vocab = Vocabulary.fit(t)
+    >>> from nwnlib.encoding import encode
+    >>> Detector(ModelConfig(layers=1), vocab)(encode(t, vocab)).shape
+    torch.Size([1])
+    """
+
+    def __init__(self, config: ModelConfig, vocab: Vocabulary):
+        super().__init__()
+        self.config, self.t_max = config, vocab.t_max
+        self.n_robots, self.n_places = len(vocab.robots) + 1, len(vocab.places) + 1  # + unknown
+        k = vocab.n_labels
+        if config.encoding == "learned":
+            self.robot_emb = nn.Embedding(self.n_robots, EMBED)
+            self.place_emb = nn.Embedding(self.n_places, EMBED)   # shared by start and end
+            width = 3 * EMBED + k + 2 + EMBED
+        elif config.encoding == "onehot":
+            width = self.n_robots + 2 * self.n_places + k + 2 + EMBED
+        else:  # raw: robot id, place ids, label ids, duration, step
+            width = 1 + 2 + 2 + 1 + 1
+        self.width = width
+        self.proj = nn.Linear(width, config.d_model)
+        layer = nn.TransformerEncoderLayer(config.d_model, config.heads, config.ff, config.dropout,
+                                           activation="gelu", batch_first=True)
+        self.encoder = nn.TransformerEncoder(layer, config.layers, enable_nested_tensor=False)
+        self.head = nn.Sequential(nn.Linear(config.d_model, config.head_hidden), nn.GELU(),
+                                  nn.Linear(config.head_hidden, 1))
+
+    def tokens(self, b: Batch) -> torch.Tensor:
+        """The token of every action ``(B, L, width)``."""
+        c = self.config
+        if c.encoding == "raw":
+            return torch.cat([b.robot_raw[..., None], b.place_raw, b.label_raw,
+                              b.duration[..., None], b.step.float()[..., None]], dim=-1)  # (B, L, 7)
+        if c.encoding == "learned":
+            who = self.robot_emb(b.robot)                                         # (B, L, 32)
+            where = torch.cat([self.place_emb(b.p_start), self.place_emb(b.p_end)], -1)  # (B, L, 64)
+        else:
+            who = nn.functional.one_hot(b.robot, self.n_robots).float()           # (B, L, R)
+            where = torch.cat([nn.functional.one_hot(b.p_start, self.n_places),
+                               nn.functional.one_hot(b.p_end, self.n_places)], -1).float()
+        return torch.cat([who, where, b.labels, duration_angle(b.duration, self.t_max),
+                          sinusoidal(b.step)], dim=-1)                             # (B, L, 140)
+
+    def forward(self, b: Batch) -> torch.Tensor:
+        x = self.proj(self.tokens(b))                                             # (B, L, 256)
+        x = self.encoder(x, src_key_padding_mask=~b.mask)                        # (B, L, 256)
+        m = b.mask[..., None]                                                     # (B, L, 1)
+        if self.config.pool == "max":
+            pooled = x.masked_fill(~m, float("-inf")).amax(dim=1)               # (B, 256)
+        else:
+            pooled = (x * m).sum(dim=1) / m.sum(dim=1).clamp_min(1)              # (B, 256)
+        return self.head(pooled).squeeze(-1)                                      # (B,)
+
+    def config_dict(self) -> dict:
+        return dataclasses.asdict(self.config)

@@ -1,0 +1,348 @@
+"""Training and evaluating the detector (paper §III-E, §IV-B; DESIGN.md §7).
+
+Splits are 80/10/10, stratified by label, seeded, and never put one trajectory in two splits:
+identical trajectories (same canonical text) are grouped and the group goes to one split.
+Training is Adam on BCE-with-logits over length-bucketed minibatches, deterministic on the CPU
+(``torch.use_deterministic_algorithms``); early stopping watches the validation loss and the
+decision threshold is the one that maximises the validation F1 — the test split is touched only
+by :func:`evaluate`. A checkpoint holds the weights (``state_dict``), the model and training
+configurations, the vocabulary and the threshold, written atomically and read back with
+``torch.load(..., weights_only=True)``.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import hashlib
+import io
+import math
+import os
+import random
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from . import trajlog
+from .encoding import Batch, Vocabulary, encode
+from .model import CONFIGS, Detector, ModelConfig
+from .trajlog import Trajectory
+
+__all__ = ["Split", "TrainConfig", "TrainResult", "canonical_hash", "evaluate", "fit",
+           "load_checkpoint", "metrics", "predict", "save_checkpoint", "split"]
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Optimisation (``params.yaml`` section ``train``)."""
+
+    epochs: int = 40
+    batch_size: int = 64
+    lr: float = 3e-4
+    weight_decay: float = 0.0
+    patience: int = 5            # epochs without a better validation loss before stopping
+    min_delta: float = 1e-4      # an improvement of the validation loss smaller than this is none
+    seed: int = 0
+    threads: int = 2
+    val_fraction: float = 0.1
+    test_fraction: float = 0.1
+
+
+@dataclass(frozen=True)
+class Split:
+    """Indices of the train, validation and test trajectories."""
+
+    train: tuple[int, ...]
+    val: tuple[int, ...]
+    test: tuple[int, ...]
+    duplicates: int = 0          # trajectories identical to an earlier one (kept in its split)
+    conflicts: int = 0           # identical trajectories with different labels
+
+
+@dataclass
+class TrainResult:
+    model: Detector
+    vocab: Vocabulary
+    threshold: float
+    split: Split
+    history: list[dict[str, float]] = field(default_factory=list)
+    best_epoch: int = 0
+    seconds: float = 0.0
+
+
+def dataset_hash(trajectories: Sequence[Trajectory]) -> str:
+    """A hash of a whole log (to check that a checkpoint's test split refers to this data)."""
+    return hashlib.sha256(trajlog.dumps(trajectories).encode()).hexdigest()
+
+
+def canonical_hash(trajectory: Trajectory) -> str:
+    """A hash of the trajectory's log text (equal trajectories, equal hashes)."""
+    return hashlib.sha256(trajlog.dumps([trajectory]).encode()).hexdigest()
+
+
+def split(trajectories: Sequence[Trajectory], y: Sequence[int], seed: int = 0,
+          val_fraction: float = 0.1, test_fraction: float = 0.1) -> Split:
+    """A stratified, seeded split that keeps identical trajectories together.
+
+    >>> from nwnlib.trajlog import loads
+    >>> t = loads("".join(f"r1({i}):p9(y4),p6(y3)\\n\\n" for i in range(1, 21)))
+    >>> s = split(t, [0] * 10 + [1] * 10, seed=0); len(s.train), len(s.val), len(s.test)
+    (16, 2, 2)
+    """
+    if len(trajectories) != len(y):
+        raise ValueError(f"{len(trajectories)} trajectories but {len(y)} labels")
+    groups: dict[str, list[int]] = {}
+    for i, t in enumerate(trajectories):
+        groups.setdefault(canonical_hash(t), []).append(i)
+    conflicts = sum(1 for g in groups.values() if len({y[i] for i in g}) > 1)
+    by_label: dict[int, list[list[int]]] = {}
+    for g in groups.values():
+        by_label.setdefault(int(y[g[0]]), []).append(g)
+    rng = random.Random(seed)
+    parts: tuple[list[int], list[int], list[int]] = ([], [], [])
+    for label in sorted(by_label):
+        gs = by_label[label]
+        rng.shuffle(gs)
+        total = sum(len(g) for g in gs)
+        n_test, n_val = round(total * test_fraction), round(total * val_fraction)
+        counts = [0, 0, 0]
+        for g in gs:  # fill test, then validation, then train
+            k = 2 if counts[2] < n_test else 1 if counts[1] < n_val else 0
+            parts[k].extend(g)
+            counts[k] += len(g)
+    return Split(tuple(sorted(parts[0])), tuple(sorted(parts[1])), tuple(sorted(parts[2])),
+                 len(trajectories) - len(groups), conflicts)
+
+
+def _batches(indices: Sequence[int], lengths: Sequence[int], size: int, rng: random.Random
+             ) -> list[list[int]]:
+    """Length-bucketed batches: shuffle, sort chunks of 50 batches by length, cut."""
+    idx = list(indices)
+    rng.shuffle(idx)
+    out = []
+    for c in range(0, len(idx), 50 * size):
+        chunk = sorted(idx[c:c + 50 * size], key=lambda i: lengths[i])
+        out.extend(chunk[k:k + size] for k in range(0, len(chunk), size))
+    rng.shuffle(out)
+    return out
+
+
+def _encoded(trajectories, groups, vocab) -> list[tuple[list[int], Batch]]:
+    return [(g, encode([trajectories[i] for i in g], vocab)) for g in groups]
+
+
+def _deterministic(seed: int, threads: int) -> None:
+    torch.manual_seed(seed)
+    torch.use_deterministic_algorithms(True)
+    torch.set_num_threads(threads)
+
+
+def fit(trajectories: Sequence[Trajectory], y: Sequence[int], config: ModelConfig | str = "paper",
+        train: TrainConfig | None = None, data_split: Split | None = None,
+        progress: bool = False) -> TrainResult:
+    """Train a detector (see the module docstring); the test split is left untouched."""
+    cfg = CONFIGS[config] if isinstance(config, str) else config
+    tc = train or TrainConfig()
+    s = data_split or split(trajectories, y, tc.seed, tc.val_fraction, tc.test_fraction)
+    if not s.train or not s.val:
+        raise ValueError(f"need training and validation trajectories, got {len(s.train)} and "
+                         f"{len(s.val)}")
+    t0 = time.perf_counter()
+    _deterministic(tc.seed, tc.threads)
+    vocab = Vocabulary.fit([trajectories[i] for i in s.train])
+    model = Detector(cfg, vocab)
+    opt = torch.optim.Adam(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
+    loss_fn = nn.BCEWithLogitsLoss()
+    y_t = torch.tensor([float(v) for v in y])
+    lengths = [sum(len(st) for st in t) for t in trajectories]
+    rng = random.Random(tc.seed)
+    train_batches = _encoded(trajectories, _batches(s.train, lengths, tc.batch_size, rng), vocab)
+    val_batches = _encoded(trajectories, _batches(s.val, lengths, 256, random.Random(0)), vocab)
+    best, best_loss, since, history, best_epoch = None, math.inf, 0, [], 0
+    bar = _bar(tc.epochs, progress)
+    for epoch in range(tc.epochs):
+        model.train()
+        order = list(range(len(train_batches)))
+        rng.shuffle(order)
+        total = 0.0
+        for k in order:
+            g, b = train_batches[k]
+            opt.zero_grad()
+            loss = loss_fn(model(b), y_t[g])
+            loss.backward()
+            opt.step()
+            total += float(loss.detach()) * len(g)
+        val_loss, val_p = _evaluate_batches(model, val_batches, y_t, loss_fn)
+        val_y = np.array([y[i] for g, _ in val_batches for i in g])
+        m = metrics(val_y, val_p, 0.5)
+        history.append({"epoch": epoch + 1, "train_loss": total / len(s.train), "val_loss": val_loss,
+                        "val_accuracy": m["accuracy"], "val_f1": m["f1"]})
+        bar.set_postfix(loss=f"{total / len(s.train):.3f}", val_loss=f"{val_loss:.3f}",
+                        val_f1=f"{m['f1']:.3f}")
+        bar.update(1)
+        if val_loss < best_loss - tc.min_delta or best is None:
+            best_loss, since = val_loss, 0
+            best = {k: v.detach().clone() for k, v in model.state_dict().items()}
+            best_epoch = epoch + 1
+        else:
+            since += 1
+            if since >= tc.patience:
+                break
+    bar.close()
+    model.load_state_dict(best)
+    _, val_p = _evaluate_batches(model, val_batches, y_t, loss_fn)
+    val_y = np.array([y[i] for g, _ in val_batches for i in g])
+    threshold = best_threshold(val_y, val_p)
+    return TrainResult(model, vocab, threshold, s, history, best_epoch, time.perf_counter() - t0)
+
+
+def _evaluate_batches(model, batches, y_t, loss_fn) -> tuple[float, np.ndarray]:
+    model.eval()
+    total, n, probs = 0.0, 0, []
+    with torch.no_grad():
+        for g, b in batches:
+            logit = model(b)
+            total += float(loss_fn(logit, y_t[g])) * len(g)
+            n += len(g)
+            probs.append(torch.sigmoid(logit).numpy())
+    return total / n, np.concatenate(probs)
+
+
+def best_threshold(y: np.ndarray, p: np.ndarray) -> float:
+    """The threshold in (0, 1) maximising F1 on ``y``/``p`` (validation); ties: nearest 0.5."""
+    cands = np.unique(np.concatenate([p, [0.5]]))
+    best, best_key = 0.5, (-1.0, 0.0)
+    for t in cands:
+        f = metrics(y, p, float(t))["f1"]
+        key = (f, -abs(float(t) - 0.5))
+        if key > best_key:
+            best, best_key = float(t), key
+    return best
+
+
+def predict(model: Detector, trajectories: Sequence[Trajectory], vocab: Vocabulary,
+            batch_size: int = 256) -> np.ndarray:
+    """Probability of *spurious* for each trajectory, in order."""
+    model.eval()
+    lengths = [sum(len(s) for s in t) for t in trajectories]
+    order = sorted(range(len(trajectories)), key=lambda i: lengths[i])
+    out = np.zeros(len(trajectories))
+    with torch.no_grad():
+        for k in range(0, len(order), batch_size):
+            g = order[k:k + batch_size]
+            out[g] = torch.sigmoid(model(encode([trajectories[i] for i in g], vocab))).numpy()
+    vocab.warn_unknown()
+    return out
+
+
+def metrics(y: Sequence[int], p: Sequence[float], threshold: float) -> dict[str, float]:
+    """Accuracy, precision, recall, F1, ROC AUC and the confusion counts (label 1 = spurious)."""
+    y, p = np.asarray(y, dtype=int), np.asarray(p, dtype=float)
+    pred = p >= threshold
+    tp = int(((pred == 1) & (y == 1)).sum())
+    fp = int(((pred == 1) & (y == 0)).sum())
+    fn = int(((pred == 0) & (y == 1)).sum())
+    tn = int(((pred == 0) & (y == 0)).sum())
+    n = len(y)
+    prec = tp / (tp + fp) if tp + fp else 0.0
+    rec = tp / (tp + fn) if tp + fn else 0.0
+    f1 = 2 * prec * rec / (prec + rec) if prec + rec else 0.0
+    return {"accuracy": (tp + tn) / n if n else 0.0, "precision": prec, "recall": rec, "f1": f1,
+            "roc_auc": _auc(y, p), "n": n, "tp": tp, "fp": fp, "fn": fn, "tn": tn}
+
+
+def _auc(y: np.ndarray, p: np.ndarray) -> float:
+    """ROC AUC by the rank statistic (ties count one half); NaN with one class only."""
+    pos, neg = p[y == 1], p[y == 0]
+    if len(pos) == 0 or len(neg) == 0:
+        return float("nan")
+    order = np.argsort(np.concatenate([pos, neg]), kind="mergesort")
+    values = np.concatenate([pos, neg])[order]
+    ranks = np.empty(len(values))
+    i = 0
+    while i < len(values):  # average ranks over ties
+        j = i
+        while j + 1 < len(values) and values[j + 1] == values[i]:
+            j += 1
+        ranks[i:j + 1] = (i + j) / 2 + 1
+        i = j + 1
+    r = np.empty(len(values))
+    r[order] = ranks
+    return float((r[:len(pos)].sum() - len(pos) * (len(pos) + 1) / 2) / (len(pos) * len(neg)))
+
+
+def evaluate(result: TrainResult, trajectories: Sequence[Trajectory], y: Sequence[int],
+             indices: Sequence[int] | None = None) -> dict[str, float]:
+    """Metrics of a trained detector on ``indices`` (default: its test split)."""
+    idx = list(result.split.test if indices is None else indices)
+    p = predict(result.model, [trajectories[i] for i in idx], result.vocab)
+    return metrics([y[i] for i in idx], p, result.threshold)
+
+
+# -- checkpoints -------------------------------------------------------------------------------
+def save_checkpoint(path: str | os.PathLike, result: TrainResult,
+                    train: TrainConfig | None = None, extra: dict[str, Any] | None = None) -> None:
+    """Weights, configurations, vocabulary, threshold and split sizes, written atomically."""
+    ck = {"format": "nwnlib-detector-1", "state_dict": result.model.state_dict(),
+          "model_config": result.model.config_dict(),
+          "train_config": dataclasses.asdict(train or TrainConfig()),
+          "vocab": result.vocab.to_dict(), "threshold": float(result.threshold),
+          "best_epoch": int(result.best_epoch), "extra": extra or {}}
+    p = Path(path)
+    tmp = p.with_name(f".{p.name}.tmp")
+    torch.save(ck, tmp)
+    os.replace(tmp, p)
+
+
+def load_checkpoint(path: str | os.PathLike) -> tuple[Detector, Vocabulary, float, dict[str, Any]]:
+    """The detector, vocabulary, threshold and the checkpoint's other fields."""
+    try:
+        ck = torch.load(path, weights_only=True, map_location="cpu")
+    except Exception as exc:  # noqa: BLE001 - torch raises many types for a bad file
+        raise ValueError(f"{path}: not a detector checkpoint ({type(exc).__name__}: {exc})") from None
+    if not isinstance(ck, dict) or ck.get("format") != "nwnlib-detector-1":
+        raise ValueError(f"{path}: not a detector checkpoint (format {ck.get('format')!r})"
+                         if isinstance(ck, dict) else f"{path}: not a detector checkpoint")
+    vocab = Vocabulary.from_dict(ck["vocab"])
+    model = Detector(ModelConfig(**ck["model_config"]), vocab)
+    try:
+        model.load_state_dict(ck["state_dict"])
+    except RuntimeError as exc:
+        raise ValueError(f"{path}: weights do not fit the checkpoint's vocabulary and "
+                         f"configuration: {str(exc).splitlines()[0]}") from None
+    model.eval()
+    return model, vocab, float(ck["threshold"]), ck
+
+
+def curves_csv(history: Sequence[dict[str, float]]) -> str:
+    """The training curves as CSV text."""
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=list(history[0]), lineterminator="\n")
+    w.writeheader()
+    w.writerows(history)
+    return buf.getvalue()
+
+
+class _NoBar:
+    def update(self, k: int) -> None:
+        pass
+
+    def set_postfix(self, **kw) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
+def _bar(total: int, enabled: bool):
+    if not enabled:
+        return _NoBar()
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc="epochs", unit="epoch", leave=False)
