@@ -42,3 +42,23 @@ lowlevel:              # nwnlib.lowlevel.SimulationParams: VMAS + OMPL RRT* + po
   repeats: 32          # duration-table samples per directed move
   traffic: 3           # other robots moving during each sample
   jitter: 0.01         # m, start-position noise
+model:                 # nwnlib.detector_params.ModelConfig: the paper's detector
+  encoding: learned    # learned | onehot | raw (ablations)
+  d_model: 256
+  heads: 4
+  layers: 2            # the paper says "multiple"
+  ff: 512              # GELU feed-forward width
+  dropout: 0.1
+  pool: max            # max | mean (ablation)
+  head_hidden: 128
+train:                 # nwnlib.detector_params.TrainConfig
+  epochs: 40
+  batch_size: 64
+  lr: 0.0003           # Adam
+  weight_decay: 0.0
+  patience: 5          # early stopping on the validation loss
+  min_delta: 0.0001
+  seed: 0
+  threads: 2
+  val_fraction: 0.1
+  test_fraction: 0.1

@@ -37,9 +37,9 @@ import time
 from collections import Counter
 from collections.abc import Iterator
 from contextlib import contextmanager
-from pathlib import Path
 
 import yaml
+from _machine import cpu_model
 
 from nwnlib.cases import CASES, Case
 from nwnlib.env import Environment, from_dict, load, shipped_path
@@ -48,16 +48,6 @@ from nwnlib.nwn import SystemNet
 
 STATUSES = ("accepted", "deadlock", "max_steps")
 MAX_STEPS = GeneratorParams().max_steps
-
-
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
 
 
 def table(header: list[str], rows: list[list[str]]) -> None:

@@ -34,27 +34,18 @@ import os
 import platform
 import time
 from contextlib import contextmanager
-from pathlib import Path
 
 import numpy as np
 import torch
+from _machine import cpu_model
 
 from nwnlib.env import Environment, load
 from nwnlib.lowlevel import SimulationParams, Simulator, duration_table, profile
 from nwnlib.lowlevel.planner import Planner, path_length
+from nwnlib.lowlevel.simulate import table_batch
 from nwnlib.lowlevel.world import Controller, MallScenario
 
 N_AGENTS = 4
-
-
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
 
 
 def table(header: list[str], rows: list[list[str]]) -> None:
@@ -112,34 +103,8 @@ def make_mall(env: Environment, b: int, p: SimulationParams):
 
 
 def duration_batch(sim: Simulator, seed: int, reps: int, profile_name: str = "nominal"):
-    """The starts ``(B, N, 2)``, routes, robot params and ``required`` mask that
-    ``duration_table(env, sim.p, seed, profile_name, reps)`` builds (its loop, copied)."""
-    env, p = sim.env, sim.p
-    moves = list(env.directed_moves())
-    rng = np.random.default_rng(seed)
-    n = 1 + p.traffic
-    starts = np.zeros((len(moves) * reps, n, 2))
-    routes: list[list[np.ndarray]] = []
-    for mi, (a, b, _) in enumerate(moves):
-        for r in range(reps):
-            bi = mi * reps + r
-            chosen: dict[str, set[int]] = {}
-            pairs = [(a, b)] + [moves[int(j)][:2] for j in rng.integers(len(moves), size=p.traffic)]
-            env_routes = []
-            for ni, (u, v) in enumerate(pairs):
-                s0 = int(rng.choice([s for s in range(len(sim.slots[u])) if s not in chosen.get(u, ())]))
-                chosen.setdefault(u, set()).add(s0)
-                start = sim.slots[u][s0] + rng.uniform(-p.jitter, p.jitter, size=2)
-                free = [s for s in range(len(sim.slots[v])) if s not in chosen.get(v, ())]
-                s1 = int(rng.choice(free))
-                chosen.setdefault(v, set()).add(s1)
-                starts[bi, ni] = start
-                env_routes.append(sim.route(start, u, v, sim.slots[v][s1]))
-            routes.append(env_routes)
-    robot_params = [profile(profile_name, p)] + [p] * p.traffic
-    required = np.zeros((len(starts), n), dtype=bool)
-    required[:, 0] = True
-    return starts, routes, robot_params, required
+    """The batch ``duration_table(env, sim.p, seed, profile_name, reps)`` simulates."""
+    return table_batch(sim, seed, reps, profile_name)
 
 
 def round_robin(n_moves: int, reps: int) -> list[int]:

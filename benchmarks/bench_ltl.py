@@ -18,9 +18,9 @@ import argparse
 import os
 import platform
 import time
-from pathlib import Path
 
 import numpy as np
+from _machine import cpu_model
 
 from nwnlib import ltl
 from nwnlib.ltl import automaton
@@ -41,16 +41,6 @@ CASES = [  # (case, kind, formula): DESIGN.md §3
 ]
 MONITORED = [("running mission", "F(y1 & F(y2 & F y3))"), ("forbidden_zone normal", CASES[0][2])]
 PROPS = tuple(f"y{i}" for i in range(1, 11))
-
-
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
 
 
 def best_of(fn, repeat: int) -> tuple[float, object]:

@@ -17,6 +17,8 @@ import re
 import time
 from pathlib import Path
 
+from _machine import cpu_model
+
 from nwnlib import trajlog
 from nwnlib.trajlog import Action
 
@@ -52,16 +54,6 @@ def best_time(fn, files, repeat):
         best = min(best, time.perf_counter() - t0)
         del result[:-1]
     return best, result
-
-
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
 
 
 def main() -> None:

@@ -16,11 +16,12 @@ from typing import Any, Literal, TypeVar, get_args, get_origin, get_type_hints
 
 import yaml
 
+from .detector_params import ModelConfig, TrainConfig
 from .generate import GeneratorParams, LowLevelParams
 from .lowlevel.params import SimulationParams
 
 __all__ = ["ConfigError", "EnvironmentParams", "GeneratorParams", "LowLevelParams", "Params",
-           "SimulationParams", "from_mapping", "load_params"]
+           "ModelConfig", "SimulationParams", "TrainConfig", "from_mapping", "load_params"]
 
 T = TypeVar("T")
 
@@ -53,6 +54,8 @@ class Params:
     environment: EnvironmentParams = field(default_factory=EnvironmentParams)
     generator: GeneratorParams = field(default_factory=GeneratorParams)
     lowlevel: SimulationParams = field(default_factory=SimulationParams)
+    model: ModelConfig = field(default_factory=ModelConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
 
 
 def from_mapping(cls: type[T], data: Any, source: str = "<params>", key: str = "") -> T:
@@ -64,7 +67,7 @@ def from_mapping(cls: type[T], data: Any, source: str = "<params>", key: str = "
     ...     from_mapping(Params, {"sclae": "full"})
     ... except ConfigError as exc:
     ...     print(exc.key, "|", exc.message)
-    sclae | unknown key (expected one of: environment, generator, lowlevel, scale, seed)
+    sclae | unknown key (expected one of: environment, generator, lowlevel, model, scale, seed, train)
     """
     if not isinstance(data, dict):
         raise ConfigError(source, key, f"expected a mapping, got {data!r}")

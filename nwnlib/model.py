@@ -15,43 +15,14 @@ each has 2 dimensions).
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
-from typing import Literal
 
 import torch
 from torch import nn
 
+from .detector_params import CONFIGS, ModelConfig
 from .encoding import EMBED, Batch, Vocabulary, duration_angle, sinusoidal
 
 __all__ = ["CONFIGS", "Detector", "ModelConfig"]
-
-
-@dataclass(frozen=True)
-class ModelConfig:
-    """Architecture (``params.yaml`` section ``model``)."""
-
-    encoding: Literal["learned", "onehot", "raw"] = "learned"
-    d_model: int = 256
-    heads: int = 4
-    layers: int = 2
-    ff: int = 512
-    dropout: float = 0.1
-    pool: Literal["max", "mean"] = "max"
-    head_hidden: int = 128
-
-    def __post_init__(self) -> None:
-        if self.d_model % self.heads:
-            raise ValueError(f"d_model {self.d_model} is not a multiple of heads {self.heads}")
-
-
-CONFIGS: dict[str, ModelConfig] = {
-    "paper": ModelConfig(),
-    "onehot": ModelConfig(encoding="onehot"),
-    "raw": ModelConfig(encoding="raw"),
-    "mean_pool": ModelConfig(pool="mean"),
-    "reduced_heads": ModelConfig(heads=1, layers=1),
-    "increased_heads": ModelConfig(heads=128),
-}
 
 
 class Detector(nn.Module):

@@ -30,28 +30,13 @@ import torch
 from torch import nn
 
 from . import trajlog
+from .detector_params import CONFIGS, ModelConfig, TrainConfig
 from .encoding import Batch, Vocabulary, encode
-from .model import CONFIGS, Detector, ModelConfig
+from .model import Detector
 from .trajlog import Trajectory
 
 __all__ = ["Split", "TrainConfig", "TrainResult", "canonical_hash", "evaluate", "fit",
            "load_checkpoint", "metrics", "predict", "save_checkpoint", "split"]
-
-
-@dataclass(frozen=True)
-class TrainConfig:
-    """Optimisation (``params.yaml`` section ``train``)."""
-
-    epochs: int = 40
-    batch_size: int = 64
-    lr: float = 3e-4
-    weight_decay: float = 0.0
-    patience: int = 5            # epochs without a better validation loss before stopping
-    min_delta: float = 1e-4      # an improvement of the validation loss smaller than this is none
-    seed: int = 0
-    threads: int = 2
-    val_fraction: float = 0.1
-    test_fraction: float = 0.1
 
 
 @dataclass(frozen=True)

@@ -31,7 +31,7 @@ from .params import SimulationParams, profile
 from .planner import Planner, segment_clear
 from .world import Controller, MallScenario
 
-__all__ = ["Execution", "SimulationFailure", "Simulator", "duration_table"]
+__all__ = ["Execution", "SimulationFailure", "Simulator", "duration_table", "table_batch"]
 
 _PLANNERS: dict[tuple, Planner] = {}
 
@@ -272,13 +272,11 @@ class Simulator:
         return int(free[0] if free[0] == 0 else rng.choice(free))
 
 
-def duration_table(env: Environment, params: SimulationParams | None = None, seed: int = 0,
-                   profile_name: str = "nominal", repeats: int | None = None,
-                   progress: bool = False) -> DurationTable:
-    """Measure every directed move ``repeats`` times (see the module docstring)."""
-    sim = Simulator(env, params, seed)
-    p = sim.p
-    reps = p.repeats if repeats is None else repeats
+def table_batch(sim: Simulator, seed: int, reps: int, profile_name: str = "nominal"):
+    """The batch a duration table simulates: starts ``(B, N, 2)``, routes, robot parameters
+    and the ``required`` mask (only the measured robot, index 0, must arrive), B = moves x reps
+    in the environment's move order."""
+    env, p = sim.env, sim.p
     moves = list(env.directed_moves())
     rng = np.random.default_rng(seed)
     n = 1 + p.traffic
@@ -303,6 +301,18 @@ def duration_table(env: Environment, params: SimulationParams | None = None, see
     robot_params = [profile(profile_name, p)] + [p] * p.traffic
     required = np.zeros((len(starts), n), dtype=bool)
     required[:, 0] = True  # only the measured robot must arrive; traffic may still be moving
+    return starts, routes, robot_params, required
+
+
+def duration_table(env: Environment, params: SimulationParams | None = None, seed: int = 0,
+                   profile_name: str = "nominal", repeats: int | None = None,
+                   progress: bool = False) -> DurationTable:
+    """Measure every directed move ``repeats`` times (see the module docstring)."""
+    sim = Simulator(env, params, seed)
+    p = sim.p
+    reps = p.repeats if repeats is None else repeats
+    moves = list(env.directed_moves())
+    starts, routes, robot_params, required = table_batch(sim, seed, reps, profile_name)
     arrival = sim.run(starts, routes, robot_params, required=required, strict=False,
                       progress=progress)                                      # (B, N)
     failures = [{"p_start": env.place_id(moves[bi // reps][0]),
