@@ -193,10 +193,13 @@ def _model_config(spec: str | None):
     from .config import from_mapping
 
     try:
-        data = yaml.safe_load(open(spec, encoding="utf-8"))
+        with open(spec, encoding="utf-8") as fh:
+            data = yaml.safe_load(fh)
     except FileNotFoundError:
         raise ValueError(f"--config {spec!r}: neither a named configuration "
                          f"({', '.join(CONFIGS)}) nor a YAML file") from None
+    except yaml.YAMLError as exc:
+        raise ValueError(f"{spec}: invalid YAML: {exc}") from None
     return from_mapping(ModelConfig, data, spec)
 
 
@@ -265,6 +268,8 @@ def _cmd_authors_dataset(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from .detector_params import TrainConfig
+
     parser = argparse.ArgumentParser(
         prog="nwn",
         description="Nets-within-Nets multi-robot missions: model, generate, simulate, detect.")
@@ -346,7 +351,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--config", help="paper (default), onehot, raw, mean_pool, reduced_heads, "
                    "increased_heads, or a YAML file of ModelConfig keys")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--epochs", type=int, help="maximum epochs (60)")
+    p.add_argument("--epochs", type=int, help=f"maximum epochs ({TrainConfig().epochs})")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--out", required=True, help="checkpoint file to write")
     p.set_defaults(func=_cmd_train)

@@ -16,6 +16,7 @@ import csv
 import dataclasses
 import hashlib
 import io
+import json
 import math
 import os
 import random
@@ -67,8 +68,11 @@ def dataset_hash(trajectories: Sequence[Trajectory]) -> str:
 
 
 def canonical_hash(trajectory: Trajectory) -> str:
-    """A hash of the trajectory's log text (equal trajectories, equal hashes)."""
-    return hashlib.sha256(trajlog.dumps([trajectory]).encode()).hexdigest()
+    """A hash of the trajectory's content: equal trajectories, equal hashes (``5`` and ``5.0``
+    are the same duration; label sets are sorted)."""
+    rows = [[[a.robot, float(a.duration), a.p_start, a.p_end, sorted(a.y_start), sorted(a.y_end)]
+             for a in step] for step in trajectory]
+    return hashlib.sha256(json.dumps(rows).encode()).hexdigest()
 
 
 def split(trajectories: Sequence[Trajectory], y: Sequence[int], seed: int = 0,
@@ -149,6 +153,7 @@ def fit(trajectories: Sequence[Trajectory], y: Sequence[int], config: ModelConfi
     rng = random.Random(tc.seed)
     train_batches = _encoded(trajectories, _batches(s.train, lengths, tc.batch_size, rng), vocab)
     val_batches = _encoded(trajectories, _batches(s.val, lengths, 256, random.Random(0)), vocab)
+    vocab.unknown.clear()  # validation ids unseen in training are expected; do not report them later
     best, best_loss, since, history, best_epoch = None, math.inf, 0, [], 0
     bar = _bar(tc.epochs, progress)
     for epoch in range(tc.epochs):
