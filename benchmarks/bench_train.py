@@ -31,8 +31,8 @@ Each section ends with its wall and CPU time, the CPU other processes took meanw
 load average: this machine may be shared, and a cpu/wall well under the thread count means
 the numbers are inflated.
 
-    python benchmarks/bench_train.py [--threads 2] [--probe-threads 1] [--epochs-timed 2]
-                                     [--train-cases forbidden_zone,simultaneity] [--bs1-steps 400]
+    python benchmarks/bench_train.py [--threads 2] [--probe-threads 1] [--epochs-timed 3]
+                                     [--train-cases forbidden_zone,simultaneity] [--bs1-steps 300]
                                      [--sections 1,2,3,4,5,6] [--whatif]
 """
 
@@ -599,10 +599,10 @@ def main() -> None:
     ap.add_argument("--probe-threads", type=int, default=1,
                     help="also time the peak and one epoch on this many threads (0: no probe)")
     ap.add_argument("--peak-repeat", type=int, default=5, help="best of PEAK_REPEAT matmuls")
-    ap.add_argument("--epochs-timed", type=int, default=2, help="epochs timed in section 2 (best one counts)")
+    ap.add_argument("--epochs-timed", type=int, default=3, help="epochs timed in section 2 (best one counts)")
     ap.add_argument("--train-cases", default="forbidden_zone,simultaneity", help="cases of section 3")
     ap.add_argument("--predict-repeat", type=int, default=3, help="best of PREDICT_REPEAT in section 4")
-    ap.add_argument("--bs1-steps", type=int, default=400,
+    ap.add_argument("--bs1-steps", type=int, default=300,
                     help="batch-size-1 steps timed in section 5 (0: the full epoch)")
     ap.add_argument("--top-ops", type=int, default=15, help="rows of the operator table in section 6")
     ap.add_argument("--sections", default="1,2,3,4,5,6", help="sections to run (2 is needed by 4-7)")
