@@ -49,6 +49,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import torch
+from _machine import cpu_model
 from torch import nn
 from torch.profiler import ProfilerActivity, profile, record_function
 
@@ -61,16 +62,6 @@ from nwnlib.train import TrainConfig
 CLK = os.sysconf("SC_CLK_TCK")
 CASE = "forbidden_zone"
 N = 2000
-
-
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
 
 
 def table(header: list[str], rows: list[list[str]]) -> None:
@@ -185,6 +176,7 @@ def bench_peak(threads: int, probe: int, repeat: int, rows_model: int) -> float:
     meter = Meter()
     torch.manual_seed(0)
     rows, peak = [], 0.0
+    d, ff = CONFIGS["paper"].d_model, CONFIGS["paper"].ff
     for th in [threads] + ([probe] if probe and probe != threads else []):
         torch.set_num_threads(th)
         for n in (1024, 2048):
@@ -194,14 +186,13 @@ def bench_peak(threads: int, probe: int, repeat: int, rows_model: int) -> float:
             if th == threads:
                 peak = max(peak, g)
             rows.append([f"mm {n}x{n} @ {n}x{n}", str(th), f"{1e3 * t:.1f}", f"{g:.1f}"])
+        for k_in, k_out, name in ((d, 3 * d, "attention in_proj"), (d, ff, "linear1"), (ff, d, "linear2"),
+                                  (d, d, "attention out_proj")):
+            x, w, bias = torch.randn(rows_model, k_in), torch.randn(k_out, k_in), torch.randn(k_out)
+            t = time_best(lambda x=x, w=w, bias=bias: nn.functional.linear(x, w, bias), 4 * repeat)
+            rows.append([f"F.linear {rows_model}x{k_in} -> {k_out} ({name})", str(th), f"{1e3 * t:.2f}",
+                         f"{2 * rows_model * k_in * k_out / t / 1e9:.1f}"])
     torch.set_num_threads(threads)
-    d, ff = CONFIGS["paper"].d_model, CONFIGS["paper"].ff
-    for k_in, k_out, name in ((d, 3 * d, "attention in_proj"), (d, ff, "linear1"), (ff, d, "linear2"),
-                              (d, d, "attention out_proj")):
-        x, w, bias = torch.randn(rows_model, k_in), torch.randn(k_out, k_in), torch.randn(k_out)
-        t = time_best(lambda x=x, w=w, bias=bias: nn.functional.linear(x, w, bias), 4 * repeat)
-        rows.append([f"F.linear {rows_model}x{k_in} -> {k_out} ({name})", str(threads), f"{1e3 * t:.2f}",
-                     f"{2 * rows_model * k_in * k_out / t / 1e9:.1f}"])
     table(["matmul", "threads", "best ms", "GFLOP/s"], rows)
     print(f"peak on {threads} threads (the limit used below): {peak:.1f} GFLOP/s. The F.linear rows are "
           f"the token-wise matmuls of one training batch ({rows_model} rows = batch 64 x 40, about the mean "
@@ -232,6 +223,7 @@ class Setup:
         self.batches = train._encoded(trajectories, groups, self.vocab)
         self.val_batches = train._encoded(
             trajectories, train._batches(self.split.val, self.lengths, 256, random.Random(0)), self.vocab)
+        self.vocab.unknown.clear()  # as fit does: validation ids unseen in training are expected
         self.seconds_model, self.seconds_encode = t1 - t0, time.perf_counter() - t1
         self.epoch_seconds = math.nan  # the best epoch of section 2
 
@@ -327,13 +319,41 @@ def bench_epoch(cache: dict, threads: int, probe: int, n_epochs: int, peak: floa
 
 
 # -- 3. fit to early stopping ----------------------------------------------------------------
-def bench_fit(cache: dict, cases: list[str], threads: int) -> None:
+def epoch_costs(trajs, y, tc: TrainConfig, peak: float) -> list[str]:
+    """What one of ``fit``'s epochs costs on this case by its shapes: tokens, the FLOP floor of
+    the training loop, and the validation pass (fit's batches of 256 against length-bucketed
+    batches of 64, timed once with a fresh model: the speed does not depend on the weights)."""
+    s = train.split(trajs, y, tc.seed, tc.val_fraction, tc.test_fraction)
+    lengths = [sum(len(st) for st in t) for t in trajs]
+    cfg = CONFIGS["paper"]
+    vocab = Vocabulary.fit([trajs[i] for i in s.train])
+    torch.manual_seed(tc.seed)
+    model = Detector(cfg, vocab).eval()
+    y_t, loss_fn = torch.tensor([float(v) for v in y]), nn.BCEWithLogitsLoss()
+
+    def shapes(groups):
+        return [(len(g), max(lengths[i] for i in g), sum(lengths[i] for i in g)) for g in groups]
+
+    tr = shapes(train._batches(s.train, lengths, tc.batch_size, random.Random(tc.seed)))
+    f_train, _ = flops(cfg, model.width, tr, training=True)
+    out = [f"{sum(lengths) / len(lengths):.1f} / {max(lengths)}", f"{sum(t[2] for t in tr):,}",
+           f"{sum(t[0] * t[1] for t in tr):,}", f"{f_train / peak / 1e9:.2f}"]
+    for size in (256, 64):
+        groups = train._batches(s.val, lengths, size, random.Random(0))
+        batches = train._encoded(trajs, groups, vocab)
+        t0 = time.perf_counter()
+        train._evaluate_batches(model, batches, y_t, loss_fn)
+        out.append(f"{sum(a * b for a, b, _ in shapes(groups)):,} padded: {time.perf_counter() - t0:.2f} s")
+    return out
+
+
+def bench_fit(cache: dict, cases: list[str], threads: int, peak: float) -> None:
     tc = TrainConfig(threads=threads)
     print(f"## 3. train.fit to early stopping, n={N}, 'paper' model, TrainConfig(threads={threads}) "
           f"(max {tc.epochs} epochs, patience {tc.patience}, batch {tc.batch_size}, lr {tc.lr})")
     print()
     meter = Meter()
-    rows = []
+    rows, costs = [], []
     for case in cases:
         trajs, y, gen_s = dataset(case, cache)
         t0 = time.perf_counter()
@@ -347,8 +367,15 @@ def bench_fit(cache: dict, cases: list[str], threads: int) -> None:
                      f"{wall / epochs:.2f}", f"{m['f1']:.4f}", f"{m['accuracy']:.4f}", f"{m['roc_auc']:.4f}",
                      f"{res.threshold:.3f}", "yes" if wall <= 120 else "NO",
                      f"{len(caught)} warning(s)" if caught else "-"])
+        torch.set_num_threads(threads)
+        costs.append([case, *epoch_costs(trajs, y, tc, peak)])
     table(["case", "generate s", "fit s", "epochs", "best epoch", "s/epoch (incl. validation, setup)",
            "test F1", "test accuracy", "test ROC AUC", "threshold", "<= 120 s", "evaluate"], rows)
+    print("per epoch, by the case's shapes (the validation pass timed once, fresh model):")
+    print()
+    table(["case", "tokens/trajectory mean / max", "training real tokens", "training padded tokens",
+           f"training FLOP floor s at {peak:.0f} GFLOP/s", "validation pass, fit's batches of 256",
+           "validation pass, length-bucketed batches of 64"], costs)
     print(meter.line(threads))
     print()
 
@@ -632,7 +659,7 @@ def main() -> None:
     if 2 in sections:
         st = bench_epoch(cache, args.threads, args.probe_threads, args.epochs_timed, peak)
     if 3 in sections:
-        bench_fit(cache, [c for c in args.train_cases.split(",") if c], args.threads)
+        bench_fit(cache, [c for c in args.train_cases.split(",") if c], args.threads, peak)
     if st is not None:
         if 4 in sections:
             bench_predict(st, args.threads, peak, args.predict_repeat)

@@ -129,6 +129,9 @@ def _encoded(trajectories, groups, vocab) -> list[tuple[list[int], Batch]]:
 def _deterministic(seed: int, threads: int) -> None:
     torch.manual_seed(seed)
     torch.use_deterministic_algorithms(True)
+    # deterministic mode fills every fresh allocation by default; the kernels are deterministic
+    # without it (8-12 % of an epoch)
+    torch.utils.deterministic.fill_uninitialized_memory = False
     torch.set_num_threads(threads)
 
 
@@ -152,7 +155,8 @@ def fit(trajectories: Sequence[Trajectory], y: Sequence[int], config: ModelConfi
     lengths = [sum(len(st) for st in t) for t in trajectories]
     rng = random.Random(tc.seed)
     train_batches = _encoded(trajectories, _batches(s.train, lengths, tc.batch_size, rng), vocab)
-    val_batches = _encoded(trajectories, _batches(s.val, lengths, 256, random.Random(0)), vocab)
+    val_batches = _encoded(trajectories, _batches(s.val, lengths, tc.batch_size, random.Random(0)),
+                           vocab)  # length-bucketed too: one batch of all would pad to the longest
     vocab.unknown.clear()  # validation ids unseen in training are expected; do not report them later
     best, best_loss, since, history, best_epoch = None, math.inf, 0, [], 0
     bar = _bar(tc.epochs, progress)
