@@ -39,7 +39,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 
 import yaml
-from _machine import cpu_model
+from _machine import cpu_model, print_totals, table
 
 from nwnlib.cases import CASES, Case
 from nwnlib.env import Environment, from_dict, load, shipped_path
@@ -48,14 +48,6 @@ from nwnlib.nwn import SystemNet
 
 STATUSES = ("accepted", "deadlock", "max_steps")
 MAX_STEPS = GeneratorParams().max_steps
-
-
-def table(header: list[str], rows: list[list[str]]) -> None:
-    print("| " + " | ".join(header) + " |")
-    print("|" + "|".join("---" if i == 0 else "---:" for i in range(len(header))) + "|")
-    for r in rows:
-        print("| " + " | ".join(r) + " |")
-    print()
 
 
 def nominal(env: Environment):
@@ -348,10 +340,7 @@ def main() -> None:
     bench_diagnostics(env, cases, args.diag_runs, args.seed)
     bench_naive(env, cases, args.naive_runs, args.policy_runs, args.seed, args.repeat)
     bench_scale(sizes, args.scale_steps, args.seed, args.repeat, args.scale_capacity)
-    wall, cpu = time.perf_counter() - t_all, time.process_time() - c_all
-    print(f"total wall time: {wall:.1f} s, CPU time of this process {cpu:.1f} s (cpu/wall {cpu / wall:.2f}; "
-          f"well under 1 means other processes shared the cores and the timings above are inflated), "
-          f"load average {os.getloadavg()[0]:.2f} at the end")
+    print_totals(t_all, c_all)
 
 
 if __name__ == "__main__":

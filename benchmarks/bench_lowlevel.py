@@ -37,7 +37,7 @@ from contextlib import contextmanager
 
 import numpy as np
 import torch
-from _machine import cpu_model
+from _machine import cpu_model, print_totals, table
 
 from nwnlib.env import Environment, load
 from nwnlib.lowlevel import SimulationParams, Simulator, duration_table, profile
@@ -46,14 +46,6 @@ from nwnlib.lowlevel.simulate import table_batch
 from nwnlib.lowlevel.world import Controller, MallScenario
 
 N_AGENTS = 4
-
-
-def table(header: list[str], rows: list[list[str]]) -> None:
-    print("| " + " | ".join(header) + " |")
-    print("|" + "|".join("---" if i == 0 else "---:" for i in range(len(header))) + "|")
-    for r in rows:
-        print("| " + " | ".join(r) + " |")
-    print()
 
 
 class Clock:
@@ -395,10 +387,7 @@ def main() -> None:
     bench_compare(env, p, args.seed, tab)
     if "5" not in skip:
         bench_profiles(env, p, args.seed, args.profile_repeats, tab)
-    wall, cpu = time.perf_counter() - t_all, time.process_time() - c_all
-    print(f"total wall time: {wall:.1f} s, CPU time of this process {cpu:.1f} s (cpu/wall {cpu / wall:.2f}; "
-          f"well under 1 means other processes shared the cores and the timings above are inflated), "
-          f"load average {os.getloadavg()[0]:.2f} at the end")
+    print_totals(t_all, c_all)
 
 
 if __name__ == "__main__":

@@ -49,7 +49,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import torch
-from _machine import cpu_model
+from _machine import cpu_model, print_totals, table
 from torch import nn
 from torch.profiler import ProfilerActivity, profile, record_function
 
@@ -62,14 +62,6 @@ from nwnlib.train import TrainConfig
 CLK = os.sysconf("SC_CLK_TCK")
 CASE = "forbidden_zone"
 N = 2000
-
-
-def table(header: list[str], rows: list[list[str]]) -> None:
-    print("| " + " | ".join(header) + " |")
-    print("|" + "|".join("---" if i == 0 else "---:" for i in range(len(header))) + "|")
-    for r in rows:
-        print("| " + " | ".join(r) + " |")
-    print()
 
 
 # -- contention ------------------------------------------------------------------------------
@@ -669,10 +661,7 @@ def main() -> None:
             bench_profile(st, args.threads, args.top_ops)
         if 7 in sections:
             bench_whatif(st, args.threads, args.whatif_rounds)
-    wall, cpu = time.perf_counter() - t_all, time.process_time() - c_all
-    print(f"total wall time: {wall:.1f} s, CPU time of this process {cpu:.1f} s (cpu/wall {cpu / wall:.2f} "
-          f"on {args.threads} threads; well under the thread count means other processes shared the cores "
-          f"and the timings above are inflated), load average {os.getloadavg()[0]:.2f} at the end")
+    print_totals(t_all, c_all, args.threads)
 
 
 if __name__ == "__main__":
