@@ -1,5 +1,6 @@
 # The pipeline: each stage executes a numbered notebook with papermill into build/notebooks/
-# (never over the source) and writes its figures and metrics under figures/ (kept in git).
+# (never over the source) and writes its figures, tables and metrics under figures/ (kept in git).
+# Sizes come from params.yaml (`scale: smoke` runs the same graph at toy scale).
 stages:
   model:
     cmd: >-
@@ -33,4 +34,217 @@ stages:
           cache: false
     metrics:
       - figures/metrics/environment.json:
+          cache: false
+
+  lowlevel:
+    cmd: >-
+      mkdir -p build/notebooks &&
+      papermill -k python3 --cwd notebooks --no-progress-bar
+      notebooks/03_simulate_lowlevel.ipynb build/notebooks/03_simulate_lowlevel.ipynb
+      -p scale ${scale} -p tables_dir ../build/lowlevel -p figures_dir ../figures
+    deps:
+      - notebooks/03_simulate_lowlevel.ipynb
+      - nwnlib/lowlevel
+      - nwnlib/durations.py
+      - nwnlib/env.py
+      - nwnlib/environments
+      - nwnlib/pipeline.py
+      - nwnlib/plots.py
+    params:
+      - scale
+      - seed
+      - environment.name
+      - lowlevel
+      - smoke.repeats
+      - smoke.planner_iterations
+    outs:
+      - build/notebooks/03_simulate_lowlevel.ipynb
+      - build/lowlevel
+      - figures/lowlevel_durations.png:
+          cache: false
+      - figures/rrt_paths.png:
+          cache: false
+      - figures/replay.gif:
+          cache: false
+    metrics:
+      - figures/metrics/lowlevel.json:
+          cache: false
+
+  generate:
+    foreach: ${cases.names}
+    do:
+      cmd: >-
+        mkdir -p build/notebooks &&
+        papermill -k python3 --cwd notebooks --no-progress-bar
+        notebooks/02_generate_datasets.ipynb build/notebooks/02_generate_datasets_${item}.ipynb
+        -p scale ${scale} -p case ${item} -p tables_dir ../build/lowlevel
+        -p datasets_dir ../build/datasets -p figures_dir ../figures
+      deps:
+        - notebooks/02_generate_datasets.ipynb
+        - build/lowlevel
+        - nwnlib/generate.py
+        - nwnlib/nwn.py
+        - nwnlib/petri.py
+        - nwnlib/ltl
+        - nwnlib/cases.py
+        - nwnlib/env.py
+        - nwnlib/environments
+        - nwnlib/trajlog.py
+        - nwnlib/durations.py
+        - nwnlib/pipeline.py
+      params:
+        - scale
+        - seed
+        - environment.name
+        - generator
+        - cases.n
+        - smoke.n
+      outs:
+        - build/notebooks/02_generate_datasets_${item}.ipynb
+        - build/datasets/${item}
+        - figures/lengths_${item}.png:
+            cache: false
+      metrics:
+        - figures/metrics/dataset_${item}.json:
+            cache: false
+
+  train:
+    foreach: ${cases.names}
+    do:
+      cmd: >-
+        mkdir -p build/notebooks &&
+        papermill -k python3 --cwd notebooks --no-progress-bar
+        notebooks/04_train_detectors.ipynb build/notebooks/04_train_detectors_${item}.ipynb
+        -p scale ${scale} -p case ${item} -p datasets_dir ../build/datasets
+        -p models_dir ../build/models -p figures_dir ../figures
+      deps:
+        - notebooks/04_train_detectors.ipynb
+        - build/datasets/${item}
+        - nwnlib/encoding.py
+        - nwnlib/model.py
+        - nwnlib/train.py
+        - nwnlib/detector_params.py
+        - nwnlib/baselines.py
+        - nwnlib/ltl
+        - nwnlib/pipeline.py
+        - nwnlib/report.py
+        - nwnlib/plots.py
+      params:
+        - scale
+        - seed
+        - model
+        - train
+        - smoke.epochs
+        - smoke.threads
+      outs:
+        - build/notebooks/04_train_detectors_${item}.ipynb
+        - build/models/${item}.pt
+        - build/models/${item}.pt.curves.csv
+        - figures/train_${item}.png:
+            cache: false
+      metrics:
+        - figures/metrics/train_${item}.json:
+            cache: false
+      plots:
+        - figures/curves_${item}.csv:
+            cache: false
+            x: epoch
+            y: val_loss
+
+  ablation:
+    cmd: >-
+      mkdir -p build/notebooks &&
+      papermill -k python3 --cwd notebooks --no-progress-bar
+      notebooks/05_ablate_embeddings.ipynb build/notebooks/05_ablate_embeddings.ipynb
+      -p scale ${scale} -p datasets_dir ../build/datasets -p figures_dir ../figures
+    deps:
+      - notebooks/05_ablate_embeddings.ipynb
+      - build/datasets/${ablation.case}
+      - figures/metrics/train_${ablation.case}.json
+      - nwnlib/encoding.py
+      - nwnlib/model.py
+      - nwnlib/train.py
+      - nwnlib/detector_params.py
+      - nwnlib/pipeline.py
+      - nwnlib/report.py
+    params:
+      - scale
+      - seed
+      - model
+      - train
+      - ablation
+      - smoke.epochs
+      - smoke.threads
+    outs:
+      - build/notebooks/05_ablate_embeddings.ipynb
+      - figures/table2.md:
+          cache: false
+      - figures/table2.csv:
+          cache: false
+    metrics:
+      - figures/metrics/ablation.json:
+          cache: false
+
+  published:
+    # reads params.published.data (outside the repository, so not a DVC dependency)
+    cmd: >-
+      mkdir -p build/notebooks &&
+      papermill -k python3 --cwd notebooks --no-progress-bar
+      notebooks/06_compare_published_data.ipynb build/notebooks/06_compare_published_data.ipynb
+      -p scale ${scale} -p root .. -p figures_dir ../figures
+    deps:
+      - notebooks/06_compare_published_data.ipynb
+      - nwnlib/authors.py
+      - nwnlib/replay.py
+      - nwnlib/nwn.py
+      - nwnlib/encoding.py
+      - nwnlib/model.py
+      - nwnlib/train.py
+      - nwnlib/detector_params.py
+      - nwnlib/pipeline.py
+      - nwnlib/report.py
+    params:
+      - scale
+      - seed
+      - model
+      - train
+      - published
+      - smoke.epochs
+      - smoke.threads
+      - smoke.published_limit
+    outs:
+      - build/notebooks/06_compare_published_data.ipynb
+      - figures/published.md:
+          cache: false
+      - figures/published.csv:
+          cache: false
+    metrics:
+      - figures/metrics/published.json:
+          cache: false
+
+  report:
+    cmd: >-
+      mkdir -p build/notebooks &&
+      papermill -k python3 --cwd notebooks --no-progress-bar
+      notebooks/08_report_tables.ipynb build/notebooks/08_report_tables.ipynb
+      -p scale ${scale} -p figures_dir ../figures
+    deps:
+      - notebooks/08_report_tables.ipynb
+      - nwnlib/report.py
+      - figures/metrics/train_forbidden_zone.json
+      - figures/metrics/train_sequentiality.json
+      - figures/metrics/train_mutual_exclusion.json
+      - figures/metrics/train_conditional_access.json
+      - figures/metrics/train_simultaneity.json
+      - figures/metrics/train_recurrency.json
+      - figures/metrics/train_low_level.json
+    params:
+      - cases.names
+    outs:
+      - build/notebooks/08_report_tables.ipynb
+      - figures/table1.md:
+          cache: false
+      - figures/table1.csv:
+          cache: false
+      - figures/table1_f1.png:
           cache: false

@@ -52,7 +52,7 @@ model:                 # nwnlib.detector_params.ModelConfig: the paper's detecto
   pool: max            # max | mean (ablation)
   head_hidden: 128
 train:                 # nwnlib.detector_params.TrainConfig
-  epochs: 40
+  epochs: 30           # at most; early stopping on the validation loss ends most runs sooner
   batch_size: 64
   lr: 0.0003           # Adam
   weight_decay: 0.0
@@ -62,3 +62,22 @@ train:                 # nwnlib.detector_params.TrainConfig
   threads: 2
   val_fraction: 0.1
   test_fraction: 0.1
+cases:                 # the seven cases of DESIGN.md §3 (nwnlib.cases), generated and trained on
+  names: [forbidden_zone, sequentiality, mutual_exclusion, conditional_access, simultaneity,
+          recurrency, low_level]
+  n: 2000              # trajectories per case (half normal, half spurious)
+ablation:              # Table II: the paper's ablations of `model`, on one case
+  case: simultaneity
+  configs: [onehot, raw, mean_pool, reduced_heads, increased_heads]
+  layers: [1, 2, 3]    # numbers of layers L compared on validation loss (the chosen one is reported)
+published:             # the authors' ShoppingMall files (skipped, and said so, when absent)
+  data: ../shared/data/authors/ShoppingMall   # relative to the repository root
+  datasets: ["1", "2", "3", "4", "5", "6", "7_1", "7_2"]
+  relabel: ["1", "2", "3", "6"]              # files whose normal mission is known (NOTES.md)
+smoke:                 # what `scale: smoke` shrinks: the whole graph in a few minutes
+  n: 40
+  epochs: 2
+  threads: 1
+  repeats: 2
+  planner_iterations: 300
+  published_limit: 200

@@ -212,9 +212,11 @@ class Setup:
         self.rng = random.Random(tc.seed)
         t1 = time.perf_counter()
         groups = train._batches(self.split.train, self.lengths, tc.batch_size, self.rng)
-        self.batches = train._encoded(trajectories, groups, self.vocab)
-        self.val_batches = train._encoded(
-            trajectories, train._batches(self.split.val, self.lengths, 256, random.Random(0)), self.vocab)
+        heads = CONFIGS[config].heads
+        self.batches = train._encoded(trajectories, groups, self.vocab, self.lengths, heads)
+        self.val_batches = [mb for _, parts in train._encoded(
+            trajectories, train._batches(self.split.val, self.lengths, 256, random.Random(0)),
+            self.vocab, self.lengths, heads) for mb in parts]
         self.vocab.unknown.clear()  # as fit does: validation ids unseen in training are expected
         self.seconds_model, self.seconds_encode = t1 - t0, time.perf_counter() - t1
         self.epoch_seconds = math.nan  # the best epoch of section 2
@@ -222,18 +224,7 @@ class Setup:
     def epoch(self, opt: torch.optim.Optimizer | None = None) -> float:
         """One pass of ``fit``'s inner loop; returns the mean training loss."""
         opt = opt or self.opt
-        model, loss_fn, y_t = self.model, self.loss_fn, self.y_t
-        model.train()
-        order = list(range(len(self.batches)))
-        self.rng.shuffle(order)
-        total = 0.0
-        for k in order:
-            g, b = self.batches[k]
-            opt.zero_grad()
-            loss = loss_fn(model(b), y_t[g])
-            loss.backward()
-            opt.step()
-            total += float(loss.detach()) * len(g)
+        total = train._epoch(self.model, opt, self.loss_fn, self.y_t, self.batches, self.rng)
         return total / len(self.split.train)
 
     def validate(self) -> float:
@@ -332,7 +323,8 @@ def epoch_costs(trajs, y, tc: TrainConfig, peak: float) -> list[str]:
            f"{sum(t[0] * t[1] for t in tr):,}", f"{f_train / peak / 1e9:.2f}"]
     for size in (256, 64):
         groups = train._batches(s.val, lengths, size, random.Random(0))
-        batches = train._encoded(trajs, groups, vocab)
+        batches = [mb for _, parts in train._encoded(trajs, groups, vocab, lengths, cfg.heads)
+                   for mb in parts]
         t0 = time.perf_counter()
         train._evaluate_batches(model, batches, y_t, loss_fn)
         out.append(f"{sum(a * b for a, b, _ in shapes(groups)):,} padded: {time.perf_counter() - t0:.2f} s")

@@ -20,8 +20,9 @@ from .detector_params import ModelConfig, TrainConfig
 from .generate import GeneratorParams, LowLevelParams
 from .lowlevel.params import SimulationParams
 
-__all__ = ["ConfigError", "EnvironmentParams", "GeneratorParams", "LowLevelParams", "Params",
-           "ModelConfig", "SimulationParams", "TrainConfig", "from_mapping", "load_params"]
+__all__ = ["AblationParams", "CasesParams", "ConfigError", "EnvironmentParams", "GeneratorParams",
+           "LowLevelParams", "ModelConfig", "Params", "PublishedParams", "SimulationParams",
+           "SmokeParams", "TrainConfig", "from_mapping", "load_params", "scaled"]
 
 T = TypeVar("T")
 
@@ -42,6 +43,65 @@ class EnvironmentParams:
 
 
 @dataclass(frozen=True)
+class CasesParams:
+    """``cases``: which cases the pipeline generates and trains on, and trajectories per case."""
+
+    names: tuple[str, ...] = ("forbidden_zone", "sequentiality", "mutual_exclusion",
+                              "conditional_access", "simultaneity", "recurrency", "low_level")
+    n: int = 2000
+
+    def __post_init__(self) -> None:
+        from .cases import CASES
+
+        for name in self.names:
+            if name not in CASES:
+                raise ValueError(f"unknown case {name!r} (cases: {', '.join(CASES)})")
+        if self.n < 20 or self.n % 2:
+            raise ValueError(f"n must be an even number >= 20, got {self.n}")
+
+
+@dataclass(frozen=True)
+class AblationParams:
+    """``ablation``: the paper's Table II rows (named configurations of ``model``) on one case,
+    and the numbers of layers L compared on validation."""
+
+    case: str = "simultaneity"
+    configs: tuple[str, ...] = ("onehot", "raw", "mean_pool", "reduced_heads", "increased_heads")
+    layers: tuple[int, ...] = (1, 2, 3)
+
+    def __post_init__(self) -> None:
+        from .detector_params import ABLATIONS
+
+        for name in self.configs:
+            if name not in ABLATIONS:
+                raise ValueError(f"unknown ablation {name!r} (ablations: {', '.join(ABLATIONS)})")
+        if not self.layers or min(self.layers) < 1:
+            raise ValueError(f"layers must be positive numbers, got {list(self.layers)}")
+
+
+@dataclass(frozen=True)
+class PublishedParams:
+    """``published``: the authors' ShoppingMall files (a path relative to the repository root;
+    the stage reports their absence and does nothing when it does not exist)."""
+
+    data: str = "../shared/data/authors/ShoppingMall"
+    datasets: tuple[str, ...] = ("1", "2", "3", "4", "5", "6", "7_1", "7_2")
+    relabel: tuple[str, ...] = ("1", "2", "3", "6")  # the files whose normal mission is known
+
+
+@dataclass(frozen=True)
+class SmokeParams:
+    """``smoke``: what ``scale: smoke`` shrinks (the same graph at toy scale)."""
+
+    n: int = 40                   # trajectories per case
+    epochs: int = 2
+    threads: int = 1              # tests run beside each other: no OpenMP thread contention
+    repeats: int = 2              # duration-table samples per move
+    planner_iterations: int = 300
+    published_limit: int = 200    # trajectories read from each published file
+
+
+@dataclass(frozen=True)
 class Params:
     """The whole of ``params.yaml``.
 
@@ -56,6 +116,35 @@ class Params:
     lowlevel: SimulationParams = field(default_factory=SimulationParams)
     model: ModelConfig = field(default_factory=ModelConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
+    cases: CasesParams = field(default_factory=CasesParams)
+    ablation: AblationParams = field(default_factory=AblationParams)
+    published: PublishedParams = field(default_factory=PublishedParams)
+    smoke: SmokeParams = field(default_factory=SmokeParams)
+
+    @property
+    def published_limit(self) -> int | None:
+        """Trajectories read from each published file (``None``: all of them)."""
+        return self.smoke.published_limit if self.scale == "smoke" else None
+
+
+def scaled(params: Params) -> Params:
+    """``params`` with the ``smoke`` sizes applied when ``scale`` is ``smoke`` (else unchanged).
+
+    >>> p = scaled(Params(scale="smoke"))
+    >>> p.cases.n, p.train.epochs, p.lowlevel.repeats
+    (40, 2, 2)
+    >>> scaled(Params(scale="full")).cases.n
+    2000
+    """
+    if params.scale == "full":
+        return params
+    s = params.smoke
+    return dataclasses.replace(
+        params, cases=dataclasses.replace(params.cases, n=s.n),
+        train=dataclasses.replace(params.train, epochs=min(s.epochs, params.train.epochs),
+                                  threads=s.threads),
+        lowlevel=dataclasses.replace(params.lowlevel, repeats=s.repeats,
+                                     planner_iterations=s.planner_iterations))
 
 
 def from_mapping(cls: type[T], data: Any, source: str = "<params>", key: str = "") -> T:
@@ -66,8 +155,8 @@ def from_mapping(cls: type[T], data: Any, source: str = "<params>", key: str = "
     >>> try:
     ...     from_mapping(Params, {"sclae": "full"})
     ... except ConfigError as exc:
-    ...     print(exc.key, "|", exc.message)
-    sclae | unknown key (expected one of: environment, generator, lowlevel, model, scale, seed, train)
+    ...     print(exc.key, "|", exc.message[:39])
+    sclae | unknown key (expected one of: ablation,
     """
     if not isinstance(data, dict):
         raise ConfigError(source, key, f"expected a mapping, got {data!r}")

@@ -7,10 +7,10 @@ the named configurations including the paper's ablations (Table "Embedding Metho
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Literal
 
-__all__ = ["CONFIGS", "ModelConfig", "TrainConfig"]
+__all__ = ["ABLATIONS", "CONFIGS", "ModelConfig", "TrainConfig", "ablated"]
 
 
 @dataclass(frozen=True)
@@ -31,14 +31,31 @@ class ModelConfig:
             raise ValueError(f"d_model {self.d_model} is not a multiple of heads {self.heads}")
 
 
-CONFIGS: dict[str, ModelConfig] = {
-    "paper": ModelConfig(),
-    "onehot": ModelConfig(encoding="onehot"),
-    "raw": ModelConfig(encoding="raw"),
-    "mean_pool": ModelConfig(pool="mean"),
-    "reduced_heads": ModelConfig(heads=1, layers=1),
-    "increased_heads": ModelConfig(heads=128),
+# The paper's ablations (Table "Embedding Methods") as changes to a base configuration.
+ABLATIONS: dict[str, dict[str, object]] = {
+    "onehot": {"encoding": "onehot"},
+    "raw": {"encoding": "raw"},
+    "mean_pool": {"pool": "mean"},
+    "reduced_heads": {"heads": 1, "layers": 1},
+    "increased_heads": {"heads": 128},    # d_head = 256 / 128 = 2
 }
+
+
+def ablated(base: ModelConfig, name: str) -> ModelConfig:
+    """``base`` with the ablation ``name`` applied (``"paper"``: ``base`` itself).
+
+    >>> ablated(ModelConfig(), "reduced_heads").heads, ablated(ModelConfig(layers=3), "raw").layers
+    (1, 3)
+    """
+    if name == "paper":
+        return base
+    if name not in ABLATIONS:
+        raise KeyError(f"unknown ablation {name!r} (ablations: {', '.join(ABLATIONS)})")
+    return replace(base, **ABLATIONS[name])
+
+
+CONFIGS: dict[str, ModelConfig] = {"paper": ModelConfig(),
+                                   **{k: ablated(ModelConfig(), k) for k in ABLATIONS}}
 
 
 @dataclass(frozen=True)

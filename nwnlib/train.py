@@ -122,8 +122,38 @@ def _batches(indices: Sequence[int], lengths: Sequence[int], size: int, rng: ran
     return out
 
 
-def _encoded(trajectories, groups, vocab) -> list[tuple[list[int], Batch]]:
-    return [(g, encode([trajectories[i] for i in g], vocab)) for g in groups]
+# Attention scores one micro-batch may hold per layer (B x heads x L^2 floats: 64 MB). A batch
+# whose padded attention exceeds it is cut into micro-batches by length and its gradient
+# accumulated (the same update): long runs and many heads (the increased_heads ablation: 128)
+# would otherwise need gigabytes.
+ATTENTION_BUDGET = 1 << 24
+
+
+def micro_batches(group: Sequence[int], lengths: Sequence[int], heads: int,
+                  budget: int = ATTENTION_BUDGET) -> list[list[int]]:
+    """``group`` sorted by length and cut where ``B * heads * L_max^2`` would exceed ``budget``.
+
+    >>> micro_batches([0, 1, 2], [10, 400, 20], heads=4, budget=4 * 400 ** 2)
+    [[0, 2], [1]]
+    """
+    parts: list[list[int]] = []
+    cur: list[int] = []
+    for i in sorted(group, key=lambda j: (lengths[j], j)):
+        longest = max(lengths[i], 1)
+        if cur and (len(cur) + 1) * heads * longest * longest > budget:
+            parts.append(cur)
+            cur = []
+        cur.append(i)
+    if cur:
+        parts.append(cur)
+    return parts
+
+
+def _encoded(trajectories, groups, vocab, lengths, heads
+             ) -> list[tuple[list[int], list[tuple[list[int], Batch]]]]:
+    """Each batch with its micro-batches encoded: ``(indices, [(part indices, Batch), ...])``."""
+    return [(g, [(part, encode([trajectories[i] for i in part], vocab))
+                 for part in micro_batches(g, lengths, heads)]) for g in groups]
 
 
 def _deterministic(seed: int, threads: int) -> None:
@@ -154,24 +184,16 @@ def fit(trajectories: Sequence[Trajectory], y: Sequence[int], config: ModelConfi
     y_t = torch.tensor([float(v) for v in y])
     lengths = [sum(len(st) for st in t) for t in trajectories]
     rng = random.Random(tc.seed)
-    train_batches = _encoded(trajectories, _batches(s.train, lengths, tc.batch_size, rng), vocab)
-    val_batches = _encoded(trajectories, _batches(s.val, lengths, tc.batch_size, random.Random(0)),
-                           vocab)  # length-bucketed too: one batch of all would pad to the longest
+    train_batches = _encoded(trajectories, _batches(s.train, lengths, tc.batch_size, rng), vocab,
+                             lengths, cfg.heads)
+    val_batches = [mb for _, parts in _encoded(  # length-bucketed too: one batch of all would pad
+        trajectories, _batches(s.val, lengths, tc.batch_size, random.Random(0)), vocab, lengths,
+        cfg.heads) for mb in parts]                # to the longest
     vocab.unknown.clear()  # validation ids unseen in training are expected; do not report them later
     best, best_loss, since, history, best_epoch = None, math.inf, 0, [], 0
     bar = _bar(tc.epochs, progress)
     for epoch in range(tc.epochs):
-        model.train()
-        order = list(range(len(train_batches)))
-        rng.shuffle(order)
-        total = 0.0
-        for k in order:
-            g, b = train_batches[k]
-            opt.zero_grad()
-            loss = loss_fn(model(b), y_t[g])
-            loss.backward()
-            opt.step()
-            total += float(loss.detach()) * len(g)
+        total = _epoch(model, opt, loss_fn, y_t, train_batches, rng)
         val_loss, val_p = _evaluate_batches(model, val_batches, y_t, loss_fn)
         val_y = np.array([y[i] for g, _ in val_batches for i in g])
         m = metrics(val_y, val_p, 0.5)
@@ -194,6 +216,24 @@ def fit(trajectories: Sequence[Trajectory], y: Sequence[int], config: ModelConfi
     val_y = np.array([y[i] for g, _ in val_batches for i in g])
     threshold = best_threshold(val_y, val_p)
     return TrainResult(model, vocab, threshold, s, history, best_epoch, time.perf_counter() - t0)
+
+
+def _epoch(model, opt, loss_fn, y_t, batches, rng: random.Random) -> float:
+    """One training pass over ``batches`` (from :func:`_encoded`) in a shuffled order; returns
+    the summed loss (times batch sizes)."""
+    model.train()
+    order = list(range(len(batches)))
+    rng.shuffle(order)
+    total = 0.0
+    for k in order:
+        g, parts = batches[k]
+        opt.zero_grad()
+        for part, b in parts:  # gradient accumulation over the micro-batches of one batch
+            loss = loss_fn(model(b), y_t[part]) * (len(part) / len(g))
+            loss.backward()
+            total += float(loss.detach()) * len(g)
+        opt.step()
+    return total
 
 
 def _evaluate_batches(model, batches, y_t, loss_fn) -> tuple[float, np.ndarray]:
@@ -229,8 +269,8 @@ def predict(model: Detector, trajectories: Sequence[Trajectory], vocab: Vocabula
     out = np.zeros(len(trajectories))
     with torch.no_grad():
         for k in range(0, len(order), batch_size):
-            g = order[k:k + batch_size]
-            out[g] = torch.sigmoid(model(encode([trajectories[i] for i in g], vocab))).numpy()
+            for g in micro_batches(order[k:k + batch_size], lengths, model.config.heads):
+                out[g] = torch.sigmoid(model(encode([trajectories[i] for i in g], vocab))).numpy()
     vocab.warn_unknown()
     return out
 

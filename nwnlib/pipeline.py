@@ -1,0 +1,328 @@
+"""The stages of the reproduction pipeline as functions (DESIGN.md §9; paper §IV).
+
+Each numbered notebook runs one of these and shows its result; ``dvc.yaml`` runs the notebooks.
+The functions take the checked ``params.yaml`` (:func:`load`, with the ``smoke`` sizes applied
+when ``scale: smoke``) and plain paths, and return JSON-ready dictionaries:
+
+* :func:`lowlevel_tables` — VMAS duration tables (nominal, slow, fast profiles; paper §III-C),
+* :func:`generate_case` — one case's dataset, timed by the nominal table (paper §III-B, §IV-A),
+* :func:`train_case` — the detector of one case, evaluated on its test split beside the exact
+  monitor of the normal mission and the bag-of-transitions baseline (paper §IV-B, Table I),
+* :func:`ablation` — the paper's ablations and the choice of the number of layers (Table II),
+* :func:`published` — the detector on the authors' ShoppingMall files, with README labels and
+  with labels recomputed by replay (issue "Detection", tables (a) and (b)).
+
+Like the CLI, this module sits above everything: it joins the formal core, the simulator and the
+learner, and nothing of the package imports it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import authors, trajlog
+from .config import Params, load_params, scaled
+from .env import Environment
+from .env import load as load_env
+
+__all__ = ["PROFILES", "ablation", "generate_case", "load", "load_tables", "lowlevel_tables",
+           "monitor_scores", "published", "train_case"]
+
+PROFILES = ("nominal", "slow", "fast")  # the duration tables of the lowlevel stage
+
+# The normal missions of the published ShoppingMall files, recovered from the authors' nets
+# (../shared/data/authors/NOTES.md); the others' missions are not known.
+PUBLISHED_MISSIONS = {
+    "1": "F(y8 & F(y7 & F y5)) & G(!y10 & !y9 & !y6)",
+    "2": "F(y3 & F(y2 & F(y6 & F(y5 & F y1)))) & G(!y10 & !y9 & !y8 & !y7) & G(y1 -> y5)",
+    "3": "F(y8 & y7 & y9 & y10)",
+    "6": "F(y5 | y6) & G !(y5 & y6) & G(!y7 & !y8 & !y9 & !y10)",
+}
+
+
+def load(path: str | Path = "params.yaml", scale: str | None = None) -> Params:
+    """``params.yaml`` checked (``scale``, when given, overrides its ``scale``), with the smoke
+    sizes applied when the scale is ``smoke``.
+
+    >>> import tempfile, pathlib
+    >>> f = pathlib.Path(tempfile.mkdtemp()) / "params.yaml"
+    >>> _ = f.write_text("scale: smoke\\n")
+    >>> load(f).cases.n
+    40
+    """
+    params = load_params(path)
+    if scale is not None:
+        if scale not in ("full", "smoke"):
+            raise ValueError(f"scale: expected 'full' or 'smoke', got {scale!r}")
+        params = dataclasses.replace(params, scale=scale)
+    return scaled(params)
+
+
+def _rounded(m: dict[str, Any]) -> dict[str, Any]:
+    return {k: (round(v, 4) if isinstance(v, float) else v) for k, v in m.items()}
+
+
+# -- lowlevel ------------------------------------------------------------------------------------
+def lowlevel_tables(params: Params, out_dir: str | Path, progress: bool = False) -> dict[str, Any]:
+    """Measure the duration table of every profile with VMAS and write ``<profile>.json``."""
+    from . import durations
+    from .lowlevel.simulate import duration_table
+
+    env = load_env(params.environment.name)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    summary: dict[str, Any] = {"environment": env.name, "moves": len(env.moves),
+                               "repeats": params.lowlevel.repeats}
+    for name in PROFILES:
+        t0 = time.perf_counter()
+        table = duration_table(env, params.lowlevel, params.seed, name, progress=progress)
+        durations.save(table, out / f"{name}.json")
+        means = [m.mean for m in table.moves.values()]
+        summary[name] = {"seconds": round(time.perf_counter() - t0, 1),
+                         "failures": len(table.meta["failures"]),
+                         "mean_duration": round(float(np.mean(means)), 3)}
+    return summary
+
+
+def load_tables(directory: str | Path) -> dict[str, Any]:
+    """The duration tables written by :func:`lowlevel_tables`, by profile."""
+    from . import durations
+
+    return {name: durations.load(Path(directory) / f"{name}.json") for name in PROFILES}
+
+
+# -- generate ------------------------------------------------------------------------------------
+def generate_case(params: Params, case: str, tables_dir: str | Path, out_dir: str | Path):
+    """Generate ``case`` (``cases.n`` runs) timed by the measured tables; write and return it."""
+    from .generate import generate
+
+    tables = load_tables(tables_dir)
+    data = generate(case, params.cases.n, params.seed, params.environment.name, params.generator,
+                    durations=tables["nominal"],
+                    profile_tables={"slow": tables["slow"], "fast": tables["fast"]})
+    data.write(out_dir)
+    return data
+
+
+# -- train -------------------------------------------------------------------------------------
+def _start_labels(env: Environment, team_start: dict[str, str]) -> dict[int, frozenset[str]]:
+    return {int(r[1:]): env.labels(place) for r, place in team_start.items()}
+
+
+def monitor_scores(data: trajlog.Dataset, indices) -> tuple[np.ndarray, float]:
+    """The exact monitor of the dataset's normal mission as a detector on ``indices``: 1.0 where
+    the trajectory violates it; and its speed in trajectories per second."""
+    from .baselines import monitor_predict
+
+    env = load_env(data.meta["environment"])
+    start = _start_labels(env, data.meta["team_start"])
+    trajs = [data.trajectories[i] for i in indices]
+    t0 = time.perf_counter()
+    p = monitor_predict(trajs, data.meta["missions"]["normal"], start, data.meta["semantics"])
+    return p, len(trajs) / max(time.perf_counter() - t0, 1e-9)
+
+
+def _inference_speed(result, trajectories) -> float:
+    from . import train
+
+    train.predict(result.model, trajectories[:64], result.vocab)  # warm-up
+    t0 = time.perf_counter()
+    train.predict(result.model, trajectories, result.vocab)
+    return len(trajectories) / max(time.perf_counter() - t0, 1e-9)
+
+
+def _fit(params: Params, trajectories, y, config, progress: bool):
+    from . import train
+
+    return train.fit(trajectories, y, config, params.train, progress=progress)
+
+
+def _validation(result) -> dict[str, float]:
+    best = result.history[result.best_epoch - 1]
+    return {"val_loss": round(best["val_loss"], 4), "val_f1": round(best["val_f1"], 4),
+            "val_accuracy": round(best["val_accuracy"], 4)}
+
+
+def train_case(params: Params, case: str, data_dir: str | Path, model_path: str | Path,
+               progress: bool = False) -> dict[str, Any]:
+    """Train the detector of ``case`` on its dataset; evaluate it, the monitor and the baseline
+    on the test split; save the checkpoint (with its curves as ``<model>.curves.csv``)."""
+    from . import train
+    from .baselines import BagOfTransitions
+
+    data = trajlog.read_dataset(data_dir)
+    y = data.y
+    result = _fit(params, data.trajectories, y, params.model, progress)
+    test_idx = list(result.split.test)
+    test_trajs = [data.trajectories[i] for i in test_idx]
+    y_test = [y[i] for i in test_idx]
+    p_test = train.predict(result.model, test_trajs, result.vocab)
+    test = train.metrics(y_test, p_test, result.threshold)
+    p_mon, mon_speed = monitor_scores(data, test_idx)
+    bag = BagOfTransitions(params.seed).fit([data.trajectories[i] for i in result.split.train],
+                                            [y[i] for i in result.split.train])
+    p_bag = bag.predict_proba(test_trajs)
+    split = {"train": len(result.split.train), "val": len(result.split.val), "test": len(test_idx),
+             "duplicates": result.split.duplicates, "conflicts": result.split.conflicts}
+    extra = {"data": str(data_dir), "dataset_hash": train.dataset_hash(data.trajectories),
+             "test_indices": test_idx, "test_metrics": test, "split": split, "case": case}
+    Path(model_path).parent.mkdir(parents=True, exist_ok=True)
+    train.save_checkpoint(model_path, result, params.train, extra)
+    trajlog.write_text_atomic(f"{model_path}.curves.csv", train.curves_csv(result.history))
+    return {"case": case, "n": len(y), "split": split, "model": _rounded(test),
+            "monitor": _rounded(train.metrics(y_test, p_mon, 0.5)),
+            "bag_of_transitions": _rounded(train.metrics(y_test, p_bag, 0.5)),
+            "threshold": round(float(result.threshold), 4), "layers": params.model.layers,
+            "epochs": len(result.history), "best_epoch": result.best_epoch,
+            "validation": _validation(result), "train_seconds": round(result.seconds, 1),
+            "model_traj_per_s": round(_inference_speed(result, test_trajs)),
+            "monitor_traj_per_s": round(mon_speed),
+            "history": result.history,
+            "test_scores": {"y": [int(v) for v in y_test],
+                            "p": [round(float(v), 6) for v in p_test]}}
+
+
+# -- ablation ----------------------------------------------------------------------------------
+def ablation(params: Params, data_dir: str | Path, paper_row: dict[str, Any],
+             progress: bool = False) -> dict[str, Any]:
+    """Table II: each ablation of ``params.model`` trained on the ablation case's dataset and
+    tested on the same split; ``paper_row`` is the train stage's result for that case (the
+    unablated model). Also each number of layers of ``ablation.layers``, compared on validation
+    loss only; the result names the best one."""
+    from . import train
+    from .detector_params import ablated
+
+    data = trajlog.read_dataset(data_dir)
+    rows = []
+    for name in params.ablation.configs:
+        result = _fit(params, data.trajectories, data.y, ablated(params.model, name), progress)
+        m = train.evaluate(result, data.trajectories, data.y)
+        rows.append({"ablation": name, **_rounded(m), "epochs": len(result.history),
+                     "train_seconds": round(result.seconds, 1), **_validation(result)})
+    rows.append({"ablation": "paper", **paper_row["model"], "epochs": paper_row["epochs"],
+                 "train_seconds": paper_row["train_seconds"], **paper_row["validation"]})
+    layers = []
+    for n_layers in params.ablation.layers:
+        if n_layers == params.model.layers:
+            layers.append({"layers": n_layers, **paper_row["validation"],
+                           "test_f1": paper_row["model"]["f1"]})
+            continue
+        cfg = dataclasses.replace(params.model, layers=n_layers)
+        result = _fit(params, data.trajectories, data.y, cfg, progress)
+        layers.append({"layers": n_layers, **_validation(result),
+                       "test_f1": round(train.evaluate(result, data.trajectories, data.y)["f1"], 4)})
+    chosen = min(layers, key=lambda r: (r["val_loss"], r["layers"]))["layers"]
+    return {"case": params.ablation.case, "rows": rows, "layers": layers, "chosen_layers": chosen,
+            "configured_layers": params.model.layers}
+
+
+# -- published data ------------------------------------------------------------------------------
+def published_labels(k: str, trajectories, segments, relabel: bool) -> list[int]:
+    """Labels of a published file: its README segments, or (``relabel``) recomputed: spurious
+    iff the run violates the normal mission under ``renew`` semantics (a step the normal net
+    refuses, or a run that ends unsatisfied), or lies in a slow/fast segment."""
+    y = [0] * len(trajectories)
+    for a, b, label, _ in segments:
+        for i in range(a, min(b, len(trajectories))):
+            y[i] = label
+    if not relabel:
+        return y
+    from . import ltl
+    from .nwn import SystemNet
+    from .replay import replay_one
+
+    net = SystemNet(load_env("shopping_mall"), PUBLISHED_MISSIONS[k], semantics="renew",
+                    guided=False)
+    dfa = ltl.to_dfa(PUBLISHED_MISSIONS[k])
+    out = []
+    for i, t in enumerate(trajectories):
+        timing = any(a <= i < b and ("slow" in name or "fast" in name) for a, b, _, name in segments)
+        r = replay_one(net, t, i)
+        violated = r.first_illegal_step >= 0 or not ltl.monitor(dfa, list(r.observations)).satisfied
+        out.append(int(timing or violated))
+    return out
+
+
+def _limited(trajectories, segments, limit: int | None):
+    """The first ``limit`` trajectories of each segment (all when ``limit`` is None), with the
+    segments renumbered: a smoke run keeps every label."""
+    if limit is None:
+        return trajectories, list(segments)
+    per = max(1, limit // len(segments))
+    out, segs = [], []
+    for a, b, label, name in segments:
+        chunk = trajectories[a:min(b, a + per)]
+        segs.append((len(out), len(out) + len(chunk), label, name))
+        out.extend(chunk)
+    return out, segs
+
+
+def published(params: Params, root: str | Path = ".", progress: bool = False) -> dict[str, Any]:
+    """The detector trained on each published DatasetK_noisy (held-out 10 %) and tested on
+    TestsetK_noisy, with README labels (``readme``) and, where the mission is known, labels
+    recomputed by replay (``replay``). ``{"available": False, ...}`` when the data is absent."""
+    from . import train
+
+    data = Path(params.published.data)
+    data = data if data.is_absolute() else Path(root) / data
+    if not data.is_dir():
+        return {"available": False, "data": str(params.published.data), "rows": []}
+    rows = []
+    for k in params.published.datasets:
+        train_file, test_file = data / f"Dataset{k}_noisy.txt", data / f"Testset{k}_noisy.txt"
+        trajs, segs = _limited(trajlog.read(train_file),
+                               authors.preset(f"ShoppingMall/Dataset{k}_noisy"),
+                               params.published_limit)
+        tests, test_segs = _limited(trajlog.read(test_file),
+                                    authors.preset(f"ShoppingMall/Testset{k}_noisy"),
+                                    params.published_limit)
+        for labels in ("readme", "replay"):
+            if labels == "replay" and k not in params.published.relabel:
+                continue
+            if labels == "replay" and k not in PUBLISHED_MISSIONS:
+                raise ValueError(f"published.relabel: no known normal mission for Dataset{k} "
+                                 f"(known: {', '.join(PUBLISHED_MISSIONS)})")
+            relabel = labels == "replay"
+            y = published_labels(k, trajs, segs, relabel)
+            y_test = published_labels(k, tests, test_segs, relabel)
+            result = _fit(params, trajs, y, params.model, progress)
+            held = train.evaluate(result, trajs, y)
+            p = train.predict(result.model, tests, result.vocab)
+            rows.append({"dataset": f"Dataset{k}_noisy", "labels": labels, "n": len(y),
+                         "spurious": int(sum(y)), "test_n": len(y_test),
+                         "test_spurious": int(sum(y_test)),
+                         "heldout": _rounded(held),
+                         "testset": _rounded(train.metrics(y_test, p, result.threshold)),
+                         "epochs": len(result.history), "train_seconds": round(result.seconds, 1),
+                         "duplicates": result.split.duplicates,
+                         "conflicts": result.split.conflicts})
+    return {"available": True, "data": str(params.published.data), "rows": rows,
+            "limit": params.published_limit}
+
+
+def replay_published(params: Params, root: str | Path = ".") -> list[dict[str, Any]]:
+    """Replay each published file with a known mission under ``renew``: how many runs of each
+    README segment the normal net accepts (NOTES.md's label-noise counts)."""
+    from .replay import replay
+
+    data = Path(params.published.data)
+    data = data if data.is_absolute() else Path(root) / data
+    env = load_env("shopping_mall")
+    out = []
+    for k in params.published.datasets:
+        if k not in PUBLISHED_MISSIONS:
+            continue
+        for kind in ("Dataset", "Testset"):
+            name = f"{kind}{k}_noisy"
+            trajs, segs = _limited(trajlog.read(data / f"{name}.txt"),
+                                   authors.preset(f"ShoppingMall/{name}"), params.published_limit)
+            results = replay(env, PUBLISHED_MISSIONS[k], trajs, semantics="renew")
+            for a, b, label, seg in segs:
+                out.append({"file": name, "segment": seg, "label": label, "runs": b - a,
+                            "accepted": sum(r.accepted for r in results[a:b])})
+    return out

@@ -1,0 +1,144 @@
+"""The paper's tables beside ours: Table I (per case), Table II (ablations), the published-data
+tables, as CSV and Markdown (paper §IV-B, Tables "Performance Metrics" and "Embedding Methods").
+
+The paper's numbers are transcribed from ``paper.tex``. Tables are lists of rows (dicts); CSV and
+Markdown are written atomically; :func:`readme_sync` copies the committed tables into the
+README between ``<!-- table:NAME -->`` markers, so the README's numbers are never typed by hand.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import re
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from .trajlog import write_text_atomic
+
+__all__ = ["ABLATION_NAMES", "METRICS", "PAPER_TABLE1", "PAPER_TABLE2", "readme_sync", "table1",
+           "table2", "to_csv", "to_markdown", "write_table"]
+
+METRICS = ("accuracy", "precision", "recall", "f1")
+
+# Table "Performance Metrics" of the paper: accuracy, precision, recall, F1 per case.
+PAPER_TABLE1: dict[str, tuple[float, float, float, float]] = {
+    "forbidden_zone": (0.996, 0.987, 0.999, 0.994),
+    "sequentiality": (0.883, 0.836, 0.967, 0.906),
+    "mutual_exclusion": (0.7833, 0.7186, 0.9408, 0.815),
+    "conditional_access": (0.668, 0.645, 0.653, 0.647),
+    "simultaneity": (0.826, 0.831, 0.894, 0.829),
+    "recurrency": (0.807, 0.815, 0.835, 0.825),
+    "low_level": (0.913, 0.917, 0.941, 0.923),
+}
+
+# Table "Performance Metrics for Different Embedding Methods" (simultaneity), by our config name.
+PAPER_TABLE2: dict[str, tuple[float, float, float, float]] = {
+    "onehot": (0.618, 0.587, 0.622, 0.593),
+    "raw": (0.513, 0.531, 0.554, 0.511),
+    "mean_pool": (0.821, 0.816, 0.885, 0.842),
+    "reduced_heads": (0.803, 0.717, 0.756, 0.779),
+    "increased_heads": (0.530, 0.543, 0.398, 0.421),
+    "paper": (0.826, 0.831, 0.894, 0.829),
+}
+ABLATION_NAMES = {"onehot": "Simple (one-hot) embedding", "raw": "Raw embedding",
+                  "mean_pool": "Mean pooling", "reduced_heads": "Reduced multi-head",
+                  "increased_heads": "Increased multi-head", "paper": "Ours (paper model)"}
+
+TABLE1_COLUMNS = ("case", "accuracy", "precision", "recall", "f1", "roc_auc", "n",
+                  "paper_accuracy", "paper_precision", "paper_recall", "paper_f1",
+                  "monitor_accuracy", "monitor_precision", "monitor_recall", "monitor_f1")
+TABLE2_COLUMNS = ("ablation", "accuracy", "precision", "recall", "f1", "roc_auc", "n",
+                  "paper_accuracy", "paper_precision", "paper_recall", "paper_f1")
+
+
+def table1(results: Mapping[str, Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """Table I rows from the train stage's results by case (in the paper's case order).
+
+    >>> m = {"accuracy": 1.0, "precision": 1.0, "recall": 1.0, "f1": 1.0, "roc_auc": 1.0, "n": 200}
+    >>> row = table1({"forbidden_zone": {"model": m, "monitor": m}})[0]
+    >>> row["case"], row["f1"], row["paper_f1"], row["monitor_f1"]
+    ('forbidden_zone', 1.0, 0.994, 1.0)
+    """
+    order = [c for c in PAPER_TABLE1 if c in results] + [c for c in results if c not in PAPER_TABLE1]
+    rows = []
+    for case in order:
+        r = results[case]
+        paper = PAPER_TABLE1.get(case, (math.nan,) * 4)
+        rows.append({"case": case, **{k: r["model"][k] for k in (*METRICS, "roc_auc", "n")},
+                     **{f"paper_{k}": v for k, v in zip(METRICS, paper, strict=True)},
+                     **{f"monitor_{k}": r["monitor"][k] for k in METRICS}})
+    return rows
+
+
+def table2(ablation: Mapping[str, Any]) -> list[dict[str, Any]]:
+    """Table II rows from the ablation stage's result (paper row last, as in the paper)."""
+    rows = sorted(ablation["rows"], key=lambda r: r["ablation"] == "paper")
+    return [{"ablation": r["ablation"], **{k: r[k] for k in (*METRICS, "roc_auc", "n")},
+             **{f"paper_{k}": v for k, v in zip(METRICS, PAPER_TABLE2[r["ablation"]], strict=True)}}
+            for r in rows]
+
+
+def _cell(v: Any) -> str:
+    if isinstance(v, float):
+        return "nan" if math.isnan(v) else f"{v:.3f}"
+    return str(v)
+
+
+def to_csv(rows: Sequence[Mapping[str, Any]], columns: Sequence[str]) -> str:
+    """CSV text with a header; floats with 4 decimals (``nan`` when undefined)."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(columns)
+    for r in rows:
+        w.writerow([f"{r[c]:.4f}" if isinstance(r[c], float) else r[c] for c in columns])
+    return buf.getvalue()
+
+
+def to_markdown(rows: Sequence[Mapping[str, Any]], columns: Sequence[str],
+                headers: Mapping[str, str] | None = None) -> str:
+    """A Markdown table (floats with 3 decimals).
+
+    >>> print(to_markdown([{"case": "x", "f1": 0.98765}], ["case", "f1"]), end="")
+    | case | f1 |
+    |---|---|
+    | x | 0.988 |
+    """
+    h = headers or {}
+    lines = ["| " + " | ".join(h.get(c, c) for c in columns) + " |",
+             "|" + "---|" * len(columns)]
+    lines += ["| " + " | ".join(_cell(r[c]) for c in columns) + " |" for r in rows]
+    return "\n".join(lines) + "\n"
+
+
+def write_table(stem: str | Path, rows: Sequence[Mapping[str, Any]], columns: Sequence[str],
+                markdown_columns: Sequence[str] | None = None) -> None:
+    """Write ``<stem>.csv`` (every column) and ``<stem>.md`` (``markdown_columns``), atomically."""
+    stem = Path(stem)
+    stem.parent.mkdir(parents=True, exist_ok=True)
+    write_text_atomic(stem.with_suffix(".csv"), to_csv(rows, columns))
+    write_text_atomic(stem.with_suffix(".md"), to_markdown(rows, markdown_columns or columns))
+
+
+_MARKER = re.compile(r"(<!-- table:(?P<name>[\w.-]+) -->\n)(?P<body>.*?)(<!-- /table -->)", re.S)
+
+
+def readme_sync(readme: str | Path, figures: str | Path, check: bool = False) -> list[str]:
+    """Replace the body between ``<!-- table:NAME -->`` and ``<!-- /table -->`` in ``readme`` by
+    ``figures/NAME.md``; return the names that differed. ``check``: change nothing."""
+    path = Path(readme)
+    text = path.read_text(encoding="utf-8")
+    stale: list[str] = []
+
+    def sub(m: re.Match) -> str:
+        body = (Path(figures) / f"{m['name']}.md").read_text(encoding="utf-8")
+        if body != m["body"]:
+            stale.append(m["name"])
+        return m.group(1) + body + m.group(4)
+
+    new = _MARKER.sub(sub, text)
+    if stale and not check:
+        write_text_atomic(path, new)
+    return stale

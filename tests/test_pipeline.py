@@ -1,0 +1,132 @@
+"""The reproduction pipeline end to end (issue "Reproduction"): ``dvc repro`` at smoke scale in
+a copy of the working tree, its outputs, nbval over the notebooks in that copy (where the
+pipeline's build/ exists), and ``dvc status`` of the repository itself.
+
+The smoke graph is the whole graph of ``dvc.yaml`` with ``scale: smoke``: every stage and every
+notebook runs, with few trajectories, 2 epochs and 2 simulator samples per move.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+from nwnlib.cases import CASES
+
+ROOT = Path(__file__).resolve().parents[1]
+BIN = Path(sys.executable).parent
+SHARED = ROOT.parent / "shared" / "data" / "authors" / "ShoppingMall"
+
+
+def _env(copy: Path) -> dict[str, str]:
+    env = dict(os.environ)
+    env["PATH"] = f"{BIN}{os.pathsep}{env['PATH']}"
+    env["PYTHONPATH"] = str(copy)  # the copy's package, not the editable install's
+    env["DVC_NO_ANALYTICS"] = "1"
+    env["NWN_SCALE"] = "smoke"
+    env["NWN_FIGURES"] = str(copy / "figures")
+    return env
+
+
+def copy_tree(dest: Path) -> Path:
+    """The working tree (tracked and untracked files git does not ignore) copied to ``dest``."""
+    files = subprocess.run(["git", "ls-files", "-co", "--exclude-standard", "-z"], cwd=ROOT,
+                           capture_output=True, check=True).stdout.decode().split("\0")
+    for f in filter(None, files):
+        src = ROOT / f
+        if src.is_file():
+            (dest / f).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(src, dest / f)
+    subprocess.run(["git", "init", "-q"], cwd=dest, check=True)
+    return dest
+
+
+@pytest.fixture(scope="module")
+def smoke_repo(tmp_path_factory) -> Path:
+    copy = copy_tree(tmp_path_factory.mktemp("repo"))
+    for stale in (copy / "figures").glob("**/*"):
+        if stale.is_file():
+            stale.unlink()  # every figure must come from this run
+    params = yaml.safe_load((copy / "params.yaml").read_text())
+    params["scale"] = "smoke"
+    if SHARED.is_dir():
+        params["published"]["data"] = str(SHARED)
+    (copy / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    run = subprocess.run([str(BIN / "dvc"), "repro"], cwd=copy, env=_env(copy),
+                         capture_output=True, text=True)
+    assert run.returncode == 0, run.stdout[-4000:] + run.stderr[-4000:]
+    return copy
+
+
+def test_smoke_repro_writes_table1_with_seven_cases(smoke_repo):
+    rows = list(csv.DictReader((smoke_repo / "figures" / "table1.csv").open()))
+    assert [r["case"] for r in rows] == list(CASES)
+    for r in rows:
+        for k in ("accuracy", "precision", "recall", "f1", "paper_accuracy", "paper_f1",
+                  "monitor_f1"):
+            assert 0.0 <= float(r[k]) <= 1.0, (r["case"], k, r[k])
+
+
+def test_smoke_repro_writes_every_declared_figure(smoke_repo):
+    stages = yaml.safe_load((smoke_repo / "dvc.yaml").read_text())["stages"]
+    declared = []
+    for stage in stages.values():
+        items = list(CASES) if "foreach" in stage else [None]
+        body = stage.get("do", stage)
+        for item in items:
+            for key in ("outs", "metrics", "plots"):
+                for out in body.get(key, []):
+                    path = next(iter(out)) if isinstance(out, dict) else out
+                    if item is not None:
+                        path = path.replace("${item}", item)
+                    if path.startswith("figures/"):
+                        declared.append(path)
+    assert len(declared) > 40
+    for path in declared:
+        f = smoke_repo / path
+        assert f.is_file() and f.stat().st_size > 0, path
+
+
+def test_smoke_monitor_is_exact_on_mission_cases(smoke_repo):
+    for case in CASES:
+        m = json.loads((smoke_repo / "figures" / "metrics" / f"train_{case}.json").read_text())
+        if CASES[case].kind == "mission":
+            assert m["monitor"]["f1"] == 1.0 and m["monitor"]["accuracy"] == 1.0, case
+        else:  # the monitor cannot see timing: it calls every low-level run normal
+            assert m["monitor"]["tp"] == 0, case
+
+
+def test_smoke_table2_has_every_ablation(smoke_repo):
+    rows = list(csv.DictReader((smoke_repo / "figures" / "table2.csv").open()))
+    params = yaml.safe_load((smoke_repo / "params.yaml").read_text())
+    assert [r["ablation"] for r in rows] == [*params["ablation"]["configs"], "paper"]
+
+
+def test_smoke_published_stage(smoke_repo):
+    out = json.loads((smoke_repo / "figures" / "metrics" / "published.json").read_text())
+    assert out["available"] == SHARED.is_dir()
+    if out["available"]:
+        labels = {(r["dataset"], r["labels"]) for r in out["rows"]}
+        assert len(labels) == 8 + 4
+
+
+def test_nbval_over_the_notebooks_after_the_smoke_graph(smoke_repo):
+    run = subprocess.run([str(BIN / "pytest"), "--nbval-lax", "-p", "no:cacheprovider", "-q",
+                          "-o", "addopts=", "notebooks"], cwd=smoke_repo, env=_env(smoke_repo),
+                         capture_output=True, text=True)
+    assert run.returncode == 0, run.stdout[-6000:]
+
+
+def test_dvc_status_of_the_repository_is_clean():
+    run = subprocess.run([str(BIN / "dvc"), "status"], cwd=ROOT, env=_env(ROOT),
+                         capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    assert "up to date" in run.stdout, run.stdout
