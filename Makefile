@@ -16,7 +16,7 @@ export DVC_NO_ANALYTICS := 1
 # dvc stages and notebook kernels must find the environment's tools (papermill, python).
 export PATH := $(abspath $(BIN)):$(PATH)
 
-.PHONY: test reproduce setup system-deps lint lock bench clean-notebooks clean
+.PHONY: test reproduce setup system-deps lint lock bench clean-notebooks readme-tables clean
 
 test: setup lint
 	$(BIN)/pytest $(PYTEST_ARGS)
@@ -68,6 +68,10 @@ bench: setup
 # Commit notebooks clean: outputs kept only in the cells nbval checks (# NBVAL_CHECK_OUTPUT).
 clean-notebooks: setup
 	$(PY) scripts/clean_notebooks.py --execute notebooks/*.ipynb
+
+# Copy the committed tables (figures/NAME.md) into the README's <!-- table:NAME --> blocks.
+readme-tables: setup
+	$(PY) -c 'from nwnlib.report import readme_sync; print("refreshed:", readme_sync("README.md", "figures") or "nothing")'
 
 clean:
 	rm -rf build .pytest_cache .ruff_cache .hypothesis

@@ -248,3 +248,61 @@ stages:
           cache: false
       - figures/table1_f1.png:
           cache: false
+
+  beyond:
+    cmd: >-
+      mkdir -p build/notebooks &&
+      papermill -k python3 --cwd notebooks --no-progress-bar
+      notebooks/07_go_beyond.ipynb build/notebooks/07_go_beyond.ipynb
+      -p scale ${scale} -p datasets_dir ../build/datasets -p models_dir ../build/models
+      -p figures_dir ../figures
+    deps:
+      - notebooks/07_go_beyond.ipynb
+      - build/datasets
+      - build/models
+      - figures/metrics/train_forbidden_zone.json
+      - figures/metrics/train_sequentiality.json
+      - figures/metrics/train_mutual_exclusion.json
+      - figures/metrics/train_conditional_access.json
+      - figures/metrics/train_simultaneity.json
+      - figures/metrics/train_recurrency.json
+      - figures/metrics/train_low_level.json
+      - nwnlib/beyond.py
+      - nwnlib/localise.py
+      - nwnlib/attribution.py
+      - nwnlib/conditioned.py
+      - nwnlib/environments
+      - nwnlib/generate.py
+      - nwnlib/train.py
+      - nwnlib/model.py
+      - nwnlib/encoding.py
+    params:
+      - scale
+      - seed
+      - cases
+      - generator
+      - model
+      - train
+      - beyond
+      - smoke.n
+      - smoke.epochs
+      - smoke.threads
+    outs:
+      - build/notebooks/07_go_beyond.ipynb
+      - figures/localisation.md:
+          cache: false
+      - figures/localisation.csv:
+          cache: false
+      - figures/conditioned.md:
+          cache: false
+      - figures/conditioned.csv:
+          cache: false
+      - figures/cross_environment.md:
+          cache: false
+      - figures/cross_environment.csv:
+          cache: false
+      - figures/office_floor.png:
+          cache: false
+    metrics:
+      - figures/metrics/beyond.json:
+          cache: false

@@ -69,11 +69,16 @@ cases:                 # the seven cases of DESIGN.md §3 (nwnlib.cases), genera
 ablation:              # Table II: the paper's ablations of `model`, on one case
   case: simultaneity
   configs: [onehot, raw, mean_pool, reduced_heads, increased_heads]
-  layers: [1, 2, 3]    # numbers of layers L compared on validation loss (the chosen one is reported)
+  layers: [1, 2]       # numbers of layers L compared on validation loss (the chosen one is reported)
 published:             # the authors' ShoppingMall files (skipped, and said so, when absent)
   data: ../shared/data/authors/ShoppingMall   # relative to the repository root
   datasets: ["1", "2", "3", "4", "5", "6", "7_1", "7_2"]
   relabel: ["1", "2", "3", "6"]              # files whose normal mission is known (NOTES.md)
+beyond:                # notebook 07: the experiments beyond the paper
+  other_environment: office_floor  # a second topology (nwnlib/environments/office_floor.yaml)
+  held_out_n: 1000     # runs per held-out mission (tested on, never trained on)
+  cross_n: 1000        # runs per case on the other environment
+  conditioned_epochs: 12  # at most, for the one model over all seven cases (11,200 training runs)
 smoke:                 # what `scale: smoke` shrinks: the whole graph in a few minutes
   n: 40
   epochs: 2

@@ -250,9 +250,19 @@ def _cmd_detect(args: argparse.Namespace) -> int:
     model, vocab, threshold, _ = train.load_checkpoint(args.model)
     trajs = trajlog.read(args.log)
     p = train.predict(model, trajs, vocab)
-    print("index,score,label")
+    if not args.explain:
+        print("index,score,label")
+        for i, s in enumerate(p):
+            print(f"{i},{s:.6f},{int(s >= threshold)}")
+        return 0
+    from .attribution import explain
+
+    flagged = [i for i, s in enumerate(p) if s >= threshold]
+    blame = dict(zip(flagged, explain(model, [trajs[i] for i in flagged], vocab), strict=True))
+    print("index,score,label,step,robot")  # step: 0-based log step of the highest blame
     for i, s in enumerate(p):
-        print(f"{i},{s:.6f},{int(s >= threshold)}")
+        where = f"{blame[i].step},r{blame[i].robot}" if i in blame else ","
+        print(f"{i},{s:.6f},{int(s >= threshold)},{where}")
     return 0
 
 
@@ -366,6 +376,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("detect", help="score every trajectory of a log (CSV: index,score,label)")
     p.add_argument("--model", required=True)
     p.add_argument("log", metavar="LOG")
+    p.add_argument("--explain", action="store_true",
+                   help="add the step and robot with the highest blame (gradient x input) of each "
+                        "flagged trajectory (columns step,robot)")
     p.set_defaults(func=_cmd_detect)
 
     p = sub.add_parser("authors-dataset", help="a dataset directory from an authors' log and "

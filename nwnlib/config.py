@@ -20,9 +20,9 @@ from .detector_params import ModelConfig, TrainConfig
 from .generate import GeneratorParams, LowLevelParams
 from .lowlevel.params import SimulationParams
 
-__all__ = ["AblationParams", "CasesParams", "ConfigError", "EnvironmentParams", "GeneratorParams",
-           "LowLevelParams", "ModelConfig", "Params", "PublishedParams", "SimulationParams",
-           "SmokeParams", "TrainConfig", "from_mapping", "load_params", "scaled"]
+__all__ = ["AblationParams", "BeyondParams", "CasesParams", "ConfigError", "EnvironmentParams",
+           "GeneratorParams", "LowLevelParams", "ModelConfig", "Params", "PublishedParams",
+           "SimulationParams", "SmokeParams", "TrainConfig", "from_mapping", "load_params", "scaled"]
 
 T = TypeVar("T")
 
@@ -67,7 +67,7 @@ class AblationParams:
 
     case: str = "simultaneity"
     configs: tuple[str, ...] = ("onehot", "raw", "mean_pool", "reduced_heads", "increased_heads")
-    layers: tuple[int, ...] = (1, 2, 3)
+    layers: tuple[int, ...] = (1, 2)
 
     def __post_init__(self) -> None:
         from .detector_params import ABLATIONS
@@ -87,6 +87,22 @@ class PublishedParams:
     data: str = "../shared/data/authors/ShoppingMall"
     datasets: tuple[str, ...] = ("1", "2", "3", "4", "5", "6", "7_1", "7_2")
     relabel: tuple[str, ...] = ("1", "2", "3", "6")  # the files whose normal mission is known
+
+
+@dataclass(frozen=True)
+class BeyondParams:
+    """``beyond``: sizes of the experiments beyond the paper (notebook 07)."""
+
+    other_environment: str = "office_floor"
+    held_out_n: int = 1000         # runs per held-out mission (tested on, never trained on)
+    cross_n: int = 1000            # runs per case generated on the other environment
+    conditioned_epochs: int = 12   # at most; early stopping on the validation loss as in train
+
+    def __post_init__(self) -> None:
+        for k in ("held_out_n", "cross_n"):
+            v = getattr(self, k)
+            if v < 20 or v % 2:
+                raise ValueError(f"{k} must be an even number >= 20, got {v}")
 
 
 @dataclass(frozen=True)
@@ -119,6 +135,7 @@ class Params:
     cases: CasesParams = field(default_factory=CasesParams)
     ablation: AblationParams = field(default_factory=AblationParams)
     published: PublishedParams = field(default_factory=PublishedParams)
+    beyond: BeyondParams = field(default_factory=BeyondParams)
     smoke: SmokeParams = field(default_factory=SmokeParams)
 
     @property
@@ -143,6 +160,8 @@ def scaled(params: Params) -> Params:
         params, cases=dataclasses.replace(params.cases, n=s.n),
         train=dataclasses.replace(params.train, epochs=min(s.epochs, params.train.epochs),
                                   threads=s.threads),
+        beyond=dataclasses.replace(params.beyond, held_out_n=s.n, cross_n=s.n,
+                                   conditioned_epochs=min(s.epochs, params.beyond.conditioned_epochs)),
         lowlevel=dataclasses.replace(params.lowlevel, repeats=s.repeats,
                                      planner_iterations=s.planner_iterations))
 

@@ -1,0 +1,158 @@
+"""Experiments beyond the paper (its §V limitations), run by notebook 07: localising the anomaly
+(which step, which robot) with the exact monitor and with the learned detector's attributions,
+against the generator's ground truth; one detector for all cases conditioned on the mission,
+tested on the cases and on missions held out of training (:data:`HELD_OUT`); and the per-case
+detectors across environments (the mall and ``office_floor``).
+
+Ground truth (``labels.csv`` of a generated dataset): ``violation_step``, the step at which a
+spurious run first left the normal mission's language (the monitor's trap step; -1 when only the
+end of the run decides), and for low-level runs ``anomalous_robot`` and the first anomalous step.
+Like ``pipeline``, this module sits above the formal core and the learner.
+"""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import ltl, trajlog
+from .cases import Case
+from .config import Params
+from .env import load as load_env
+from .localise import monitor_blame
+
+__all__ = ["HELD_OUT", "conditioned", "cross_environment", "localisation"]
+
+# Missions never seen in training, on the mall, with the operators of the seven cases.
+HELD_OUT: tuple[Case, ...] = (
+    Case("order_reversed", "F(y6 & F(y7 & F y8))", "F(y8 & F(y7 & F y6))",
+         "visit y6, y7, y8 in this order (spurious: reversed)"),
+    Case("forbidden_east", "F(y1 & F y3) & G(!y9 & !y10)", "F(y1 & F y3)",
+         "visit y1 then y3, never entering y9 or y10"),
+    Case("together", "F(y1 & y2) & F y8", "F y1 & F y2 & F y8",
+         "be at y1 and y2 at once, and reach y8 (spurious: not necessarily at once)"),
+    Case("either_or", "((F y5 & G !y6) | (F y6 & G !y5)) & F y3", "F y5 & F y6 & F y3",
+         "visit y5 or y6, not both, and y3 (spurious: both)"),
+)
+
+
+def _rounded(m: dict[str, Any]) -> dict[str, Any]:
+    return {k: (round(v, 4) if isinstance(v, float) else v) for k, v in m.items()}
+
+
+def conditioned(params: Params, datasets_dir: str | Path) -> dict[str, Any]:
+    """One mission-conditioned detector trained on every case's training split (at most
+    ``beyond.conditioned_epochs`` epochs); its test metrics per case (the per-case models'
+    splits) and on the :data:`HELD_OUT` missions (``beyond.held_out_n`` runs each), generated
+    with the pipeline's seed."""
+    import dataclasses
+
+    from . import conditioned as cond
+    from . import train
+    from .generate import generate
+
+    trajs, y, missions, parts, tests = [], [], [], ([], [], []), {}
+    for case in params.cases.names:
+        data = trajlog.read_dataset(Path(datasets_dir) / case)
+        s = train.split(data.trajectories, data.y, params.train.seed, params.train.val_fraction,
+                        params.train.test_fraction)
+        at = len(trajs)
+        for part, idx in zip(parts, (s.train, s.val, s.test), strict=True):
+            part.extend(at + i for i in idx)
+        tests[case] = [at + i for i in s.test]
+        trajs += data.trajectories
+        y += data.y
+        missions += [data.meta["missions"]["normal"]] * len(data.trajectories)
+    split = train.Split(*(tuple(p) for p in parts))
+    tc = dataclasses.replace(params.train, epochs=params.beyond.conditioned_epochs)
+    result = cond.fit(trajs, y, missions, split, params.model, tc)
+    per_case = {}
+    for case, idx in tests.items():
+        p = cond.predict(result.model, [trajs[i] for i in idx], [missions[i] for i in idx],
+                         result.vocab)
+        per_case[case] = _rounded(train.metrics([y[i] for i in idx], p, result.threshold))
+    held = {}
+    for c in HELD_OUT:
+        d = generate(c, params.beyond.held_out_n, params.seed, params.environment.name, params.generator)
+        p = cond.predict(result.model, d.trajectories, [c.normal] * len(d.trajectories),
+                         result.vocab)
+        held[c.name] = {"mission": c.normal, **_rounded(train.metrics(
+            [r["label"] for r in d.labels], p, result.threshold))}
+    return {"train": len(split.train), "val": len(split.val), "epochs": len(result.history),
+            "best_epoch": result.best_epoch, "train_seconds": round(result.seconds, 1),
+            "threshold": round(float(result.threshold), 4), "cases": per_case, "held_out": held}
+
+
+def cross_environment(params: Params, models_dir: str | Path) -> dict[str, Any]:
+    """Each case generated on ``beyond.other_environment`` (``beyond.cross_n`` runs; nominal
+    durations with noise: no VMAS table there); the mall's per-case model tested on its test
+    split, and a model trained there (same split)."""
+    from . import train
+    from .generate import generate
+
+    rows = {}
+    env_name = params.beyond.other_environment
+    for case in params.cases.names:
+        d = generate(case, params.beyond.cross_n, params.seed, env_name, params.generator)
+        y = [int(r["label"]) for r in d.labels]
+        model, vocab, threshold, _ = train.load_checkpoint(Path(models_dir) / f"{case}.pt")
+        s = train.split(d.trajectories, y, params.train.seed, params.train.val_fraction,
+                        params.train.test_fraction)
+        test = [d.trajectories[i] for i in s.test]
+        with warnings.catch_warnings(record=True) as caught:  # ids the mall never showed it
+            warnings.simplefilter("always")
+            p = train.predict(model, test, vocab)
+        unknown = [str(w.message) for w in caught]
+        there = train.fit(d.trajectories, y, params.model, params.train, data_split=s)
+        rows[case] = {"mall_model": _rounded(train.metrics([y[i] for i in s.test], p, threshold)),
+                      "mall_model_warnings": unknown,
+                      "trained_here": _rounded(train.evaluate(there, d.trajectories, y)),
+                      "epochs_here": len(there.history)}
+    return {"environment": env_name, "cases": rows}
+
+
+def localisation(data_dir: str | Path, model_path: str | Path) -> dict[str, Any]:
+    """Step and robot localisation on the spurious runs of a trained case's test split: the
+    model's top-1/top-3 step and top-1 robot by gradient x input, the monitor's exact blame."""
+    from . import train
+    from .attribution import explain
+
+    data = trajlog.read_dataset(data_dir)
+    model, vocab, _, ck = train.load_checkpoint(model_path)
+    if ck["extra"].get("dataset_hash") != train.dataset_hash(data.trajectories):
+        raise ValueError(f"{model_path} was not trained on {data_dir} (dataset hashes differ)")
+    env = load_env(data.meta["environment"])
+    start = {int(r[1:]): env.labels(p) for r, p in data.meta["team_start"].items()}
+    dfa = ltl.to_dfa(data.meta["missions"]["normal"])
+    labels = data.labels.set_index("index")
+    idx = [i for i in ck["extra"]["test_indices"] if data.y[i] == 1]
+    trajs = [data.trajectories[i] for i in idx]
+    explanations = explain(model, trajs, vocab)
+    step_rows, robot_rows, blame_rows = [], [], []
+    for i, t, e in zip(idx, trajs, explanations, strict=True):
+        truth_step = int(labels.at[i, "violation_step"])
+        truth_robot = int(labels.at[i, "anomalous_robot"])
+        blame = monitor_blame(dfa, t, start, data.meta["semantics"])
+        if truth_step >= 0:
+            step_rows.append((e.step == truth_step, truth_step in e.top_steps(3),
+                              blame.step == truth_step, 1 / len(t)))
+        if truth_robot >= 0:
+            robot_rows.append((e.robot == truth_robot, 1 / len({a.robot for s in t for a in s})))
+        if blame.kind == "trap" and blame.robots:
+            blame_rows.append(e.robot in blame.robots)
+
+    def mean(rows, k):
+        return round(float(np.mean([r[k] for r in rows])), 4) if rows else None
+
+    return {"case": data.meta["case"], "spurious_test": len(idx),
+            "step": {"n": len(step_rows), "model_top1": mean(step_rows, 0),
+                     "model_top3": mean(step_rows, 1), "monitor": mean(step_rows, 2),
+                     "chance_top1": mean(step_rows, 3)},
+            "robot": {"n": len(robot_rows), "model": mean(robot_rows, 0),
+                      "chance": mean(robot_rows, 1)},
+            "robot_vs_monitor_blame": {"n": len(blame_rows),
+                                       "model": round(float(np.mean(blame_rows)), 4)
+                                       if blame_rows else None}}

@@ -1,0 +1,251 @@
+"""One detector across missions, conditioned on the mission (beyond the paper: its §V proposes
+"conditioning the model to the LTL specification" instead of one model per anomaly type).
+
+The normal mission's syntax tree, in prefix (Polish) order, is a sequence of formula tokens
+(operators and propositions: ``F(y1 & F y2)`` -> ``F & y1 F y2``). They are embedded to
+``d_model`` with a sinusoidal position and a segment embedding, and put before the action tokens
+of the paper's encoder (``model.Detector``): every action token attends to the mission. Pooling
+and the head see the action tokens only. Training mixes the cases' datasets, each trajectory with
+its own mission; the split of every case is the one its per-case model used (``train.split``
+with the same seed), so test sets are comparable.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from torch import nn
+
+from . import ltl, train
+from .detector_params import ModelConfig, TrainConfig
+from .encoding import Batch, Vocabulary, encode, sinusoidal
+from .model import Detector
+from .trajlog import Trajectory
+
+__all__ = ["ConditionedDetector", "ConditionedResult", "MissionVocabulary", "fit",
+           "formula_tokens", "parse_tokens", "predict"]
+
+_UNARY = {ltl.Not: "!", ltl.Next: "X", ltl.WeakNext: "N", ltl.Eventually: "F", ltl.Always: "G"}
+_BINARY = {ltl.And: "&", ltl.Or: "|", ltl.Implies: "->", ltl.Iff: "<->", ltl.Until: "U",
+           ltl.Release: "R"}
+OPERATORS = ("true", "false", *_UNARY.values(), *_BINARY.values())
+
+
+def formula_tokens(formula: ltl.Formula | str) -> list[str]:
+    """The formula in prefix order.
+
+    >>> formula_tokens("F(y1 & F(y2 & F y3))")
+    ['F', '&', 'y1', 'F', '&', 'y2', 'F', 'y3']
+    """
+    f = ltl.parse(formula) if isinstance(formula, str) else formula
+    out: list[str] = []
+
+    def walk(g: ltl.Formula) -> None:
+        if isinstance(g, ltl.Const):
+            out.append("true" if g.value else "false")
+        elif isinstance(g, ltl.Prop):
+            out.append(g.name)
+        elif type(g) in _UNARY:
+            out.append(_UNARY[type(g)])
+            walk(g.arg)
+        else:
+            out.append(_BINARY[type(g)])
+            walk(g.left)
+            walk(g.right)
+
+    walk(f)
+    return out
+
+
+def parse_tokens(tokens: Sequence[str]) -> ltl.Formula:
+    """The formula of a prefix token sequence (the inverse of :func:`formula_tokens`).
+
+    >>> str(parse_tokens(formula_tokens("F(y1 & F(y2 & F y3))")))
+    'F(y1 & F(y2 & F y3))'
+    """
+    unary = {v: k for k, v in _UNARY.items()}
+    binary = {v: k for k, v in _BINARY.items()}
+    pos = 0
+
+    def read() -> ltl.Formula:
+        nonlocal pos
+        if pos >= len(tokens):
+            raise ValueError(f"formula tokens end early: {' '.join(tokens)!r}")
+        t = tokens[pos]
+        pos += 1
+        if t in ("true", "false"):
+            return ltl.TRUE if t == "true" else ltl.FALSE
+        if t in unary:
+            return unary[t](read())
+        if t in binary:
+            left = read()
+            return binary[t](left, read())
+        if not t.isidentifier():
+            raise ValueError(f"not a formula token: {t!r}")
+        return ltl.Prop(t)
+
+    f = read()
+    if pos != len(tokens):
+        raise ValueError(f"formula tokens go on after a complete formula at {pos}: {tokens[pos]!r}")
+    return f
+
+
+@dataclass
+class MissionVocabulary:
+    """Formula tokens: index 0 pads, 1 is an unknown proposition; operators are always known."""
+
+    tokens: dict[str, int]
+
+    @staticmethod
+    def fit(missions: Sequence[str]) -> MissionVocabulary:
+        props = sorted({t for m in missions for t in formula_tokens(m) if t not in OPERATORS},
+                       key=lambda p: (len(p), p))
+        return MissionVocabulary({t: i + 2 for i, t in enumerate((*OPERATORS, *props))})
+
+    def ids(self, mission: str) -> list[int]:
+        return [self.tokens.get(t, 1) for t in formula_tokens(mission)]
+
+    def batch(self, missions: Sequence[str]) -> tuple[torch.Tensor, torch.Tensor]:
+        """Padded ids ``(B, M)`` and mask ``(B, M)``."""
+        rows = [self.ids(m) for m in missions]
+        width = max(len(r) for r in rows)
+        ids = torch.zeros(len(rows), width, dtype=torch.long)
+        for i, r in enumerate(rows):
+            ids[i, :len(r)] = torch.tensor(r)
+        return ids, ids > 0
+
+
+class ConditionedDetector(Detector):
+    """``Detector`` with the mission's formula tokens as a prefix the action tokens attend to."""
+
+    def __init__(self, config: ModelConfig, vocab: Vocabulary, missions: MissionVocabulary):
+        super().__init__(config, vocab)
+        self.missions = missions
+        self.mission_emb = nn.Embedding(len(missions.tokens) + 2, config.d_model, padding_idx=0)
+        self.segment = nn.Embedding(2, config.d_model)  # 0: mission token, 1: action token
+
+    def forward(self, b: Batch, mission_ids: torch.Tensor | None = None,
+                mission_mask: torch.Tensor | None = None) -> torch.Tensor:
+        if mission_ids is None:
+            raise ValueError("a ConditionedDetector needs the missions of the batch")
+        x = self.proj(self.tokens(b)) + self.segment.weight[1]                    # (B, L, d)
+        m = mission_ids.shape[1]
+        pos = sinusoidal(torch.arange(m), self.config.d_model)                    # (M, d)
+        mt = self.mission_emb(mission_ids) + pos + self.segment.weight[0]         # (B, M, d)
+        h = torch.cat([mt, x], dim=1)                                             # (B, M+L, d)
+        mask = torch.cat([mission_mask, b.mask], dim=1)                           # (B, M+L)
+        h = self.encoder(h, src_key_padding_mask=~mask)[:, m:]                    # (B, L, d)
+        valid = b.mask[..., None]                                                 # (B, L, 1)
+        if self.config.pool == "max":
+            pooled = h.masked_fill(~valid, float("-inf")).amax(dim=1)             # (B, d)
+        else:
+            pooled = (h * valid).sum(dim=1) / valid.sum(dim=1).clamp_min(1)       # (B, d)
+        return self.head(pooled).squeeze(-1)                                      # (B,)
+
+
+@dataclass
+class ConditionedResult:
+    model: ConditionedDetector
+    vocab: Vocabulary
+    threshold: float
+    history: list[dict[str, float]] = field(default_factory=list)
+    best_epoch: int = 0
+    seconds: float = 0.0
+
+
+def _encoded(trajectories, missions, groups, vocab, mvocab, lengths, heads):
+    out = []
+    for g in groups:
+        parts = []
+        for part in train.micro_batches(g, lengths, heads):
+            ids, mask = mvocab.batch([missions[i] for i in part])
+            parts.append((part, encode([trajectories[i] for i in part], vocab), ids, mask))
+        out.append((g, parts))
+    return out
+
+
+def predict(model: ConditionedDetector, trajectories: Sequence[Trajectory],
+            missions: Sequence[str], vocab: Vocabulary, batch_size: int = 256) -> np.ndarray:
+    """Probability of *spurious* of each trajectory under its mission."""
+    model.eval()
+    lengths = [sum(len(s) for s in t) + len(formula_tokens(m))
+               for t, m in zip(trajectories, missions, strict=True)]
+    order = sorted(range(len(trajectories)), key=lambda i: lengths[i])
+    out = np.zeros(len(trajectories))
+    with torch.no_grad():
+        for k in range(0, len(order), batch_size):
+            for g in train.micro_batches(order[k:k + batch_size], lengths, model.config.heads):
+                ids, mask = model.missions.batch([missions[i] for i in g])
+                b = encode([trajectories[i] for i in g], vocab)
+                out[g] = torch.sigmoid(model(b, ids, mask)).numpy()
+    return out
+
+
+def fit(trajectories: Sequence[Trajectory], y: Sequence[int], missions: Sequence[str],
+        split: train.Split, config: ModelConfig, tc: TrainConfig) -> ConditionedResult:
+    """Train on ``split.train`` with early stopping on the validation loss and the threshold
+    fitted on ``split.val`` (as ``train.fit``); ``missions[i]`` is trajectory i's mission."""
+    t0 = time.perf_counter()
+    train._deterministic(tc.seed, tc.threads)
+    vocab = Vocabulary.fit([trajectories[i] for i in split.train])
+    mvocab = MissionVocabulary.fit([missions[i] for i in split.train])
+    model = ConditionedDetector(config, vocab, mvocab)
+    opt = torch.optim.Adam(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
+    loss_fn = nn.BCEWithLogitsLoss()
+    y_t = torch.tensor([float(v) for v in y])
+    lengths = [sum(len(s) for s in t) + len(formula_tokens(m))
+               for t, m in zip(trajectories, missions, strict=True)]
+    rng = random.Random(tc.seed)
+    batches = _encoded(trajectories, missions, train._batches(split.train, lengths, tc.batch_size,
+                                                              rng), vocab, mvocab, lengths,
+                       config.heads)
+    val = [p for _, parts in _encoded(trajectories, missions, train._batches(
+        split.val, lengths, tc.batch_size, random.Random(0)), vocab, mvocab, lengths, config.heads)
+        for p in parts]
+    vocab.unknown.clear()
+
+    def validate() -> tuple[float, np.ndarray, np.ndarray]:
+        model.eval()
+        total, probs, ys = 0.0, [], []
+        with torch.no_grad():
+            for part, b, ids, mask in val:
+                logit = model(b, ids, mask)
+                total += float(loss_fn(logit, y_t[part])) * len(part)
+                probs.append(torch.sigmoid(logit).numpy())
+                ys.append(y_t[part].numpy())
+        return total / len(split.val), np.concatenate(probs), np.concatenate(ys)
+
+    best, best_loss, since, history, best_epoch = None, math.inf, 0, [], 0
+    for epoch in range(tc.epochs):
+        model.train()
+        order = list(range(len(batches)))
+        rng.shuffle(order)
+        total = 0.0
+        for k in order:
+            g, parts = batches[k]
+            opt.zero_grad()
+            for part, b, ids, mask in parts:
+                loss = loss_fn(model(b, ids, mask), y_t[part]) * (len(part) / len(g))
+                loss.backward()
+                total += float(loss.detach()) * len(g)
+            opt.step()
+        val_loss, val_p, val_y = validate()
+        history.append({"epoch": epoch + 1, "train_loss": total / len(split.train),
+                        "val_loss": val_loss, "val_f1": train.metrics(val_y, val_p, 0.5)["f1"]})
+        if best is None or val_loss < best_loss - tc.min_delta:
+            best_loss, since, best_epoch = val_loss, 0, epoch + 1
+            best = {k: v.detach().clone() for k, v in model.state_dict().items()}
+        else:
+            since += 1
+            if since >= tc.patience:
+                break
+    model.load_state_dict(best)
+    _, val_p, val_y = validate()
+    return ConditionedResult(model, vocab, train.best_threshold(val_y, val_p), history, best_epoch,
+                             time.perf_counter() - t0)

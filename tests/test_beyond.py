@@ -1,0 +1,296 @@
+"""Beyond the paper (issue 8): localisation by the monitor (hand-built trajectories with a known
+violating step and robot, and the generator's independent record), gradient x input
+attributions, the mission-conditioned model's formula tokens and forward pass, the exact
+monitor as a detector on every mission case, ``nwn detect --explain``, the second environment."""
+
+from __future__ import annotations
+
+import random
+
+import numpy as np
+import pytest
+import torch
+from hypothesis import given
+from hypothesis import strategies as st
+
+from nwnlib import conditioned as cond
+from nwnlib import ltl
+from nwnlib import train as tr
+from nwnlib.attribution import explain, token_attributions
+from nwnlib.baselines import monitor_predict
+from nwnlib.beyond import HELD_OUT
+from nwnlib.cases import CASES
+from nwnlib.cli import main
+from nwnlib.encoding import Vocabulary, encode
+from nwnlib.env import load as load_env
+from nwnlib.generate import generate
+from nwnlib.localise import Blame, monitor_blame, step_observation
+from nwnlib.model import Detector, ModelConfig
+from nwnlib.trajlog import Action, dumps, loads, observations
+
+MALL = load_env("shopping_mall")
+START = {r.id: MALL.labels(r.start) for r in MALL.robots}       # every robot at p9 {y4}
+FORBIDDEN = CASES["forbidden_zone"].normal                       # F(y8 & F(y7 & F y5)) & G(!y10 & !y9 & !y6)
+TINY = ModelConfig(d_model=32, heads=2, layers=1, ff=64, head_hidden=16, dropout=0.0)
+
+
+@pytest.fixture(autouse=True)
+def _torch_state():
+    threads, det = torch.get_num_threads(), torch.are_deterministic_algorithms_enabled()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+    torch.use_deterministic_algorithms(det)
+
+
+def _start(meta):
+    return {int(r[1:]): MALL.labels(p) for r, p in meta["team_start"].items()}
+
+
+# -- 1. the exact monitor as a detector ------------------------------------------------------------
+@pytest.mark.parametrize("case", [c for c in CASES if CASES[c].kind == "mission"])
+def test_exact_monitor_detector_scores_one_on_every_mission_case(case):
+    d = generate(case, 40, seed=3)
+    y = [r["label"] for r in d.labels]
+    p = monitor_predict(d.trajectories, CASES[case].normal, _start(d.meta), d.meta["semantics"])
+    m = tr.metrics(y, p, 0.5)
+    assert (m["accuracy"], m["precision"], m["recall"], m["f1"]) == (1.0, 1.0, 1.0, 1.0)
+
+
+def test_exact_monitor_cannot_see_low_level_timing():
+    d = generate("low_level", 40, seed=3)
+    p = monitor_predict(d.trajectories, CASES["low_level"].normal, _start(d.meta), "post")
+    assert p.sum() == 0  # every run, slow or fast or crowded, satisfies the mission
+
+
+# -- 2. localisation by the monitor ---------------------------------------------------------------
+def test_blame_names_the_robot_that_entered_the_forbidden_zone():
+    # step 0: r1 p9 -> p8 {y8}; step 1: r1 p8 -> p5 {y7} and r2 p9 -> p10 {y10} (forbidden)
+    t = loads("r1(6):p9(y4),p8(y8)\nr1(7):p8(y8),p5(y7)-r2(6):p9(y4),p10(y10)\n\n")[0]
+    assert monitor_blame(FORBIDDEN, t, START) == Blame("trap", 1, (2,))
+    verdict = ltl.monitor(FORBIDDEN, [frozenset(o) for o in
+                                      [{"y8", "y4"}, {"y7", "y10", "y4"}]])
+    assert verdict.decided_at == 1 and not verdict.satisfied  # the monitor agrees on the step
+
+
+def test_blame_needs_both_robots_when_both_entered():
+    t = loads("r1(6):p9(y4),p10(y10)-r2(6):p9(y4),p10(y10)\n\n")[0]
+    assert monitor_blame(FORBIDDEN, t, START) == Blame("trap", 0, (1, 2))
+
+
+def test_blame_of_a_violation_by_robots_standing_still():
+    # G !y4 is violated at step 0 by the robots that stay at p9; the mover is not to blame
+    t = loads("r1(6):p9(y4),p8(y8)\n\n")[0]
+    assert monitor_blame("G !y4 & F y8", t, START) == Blame("trap", 0, ())
+
+
+def test_blame_of_a_satisfied_run_and_of_a_run_decided_at_its_end():
+    ok = loads("r1(6):p9(y4),p8(y8)\nr1(7):p8(y8),p5(y7)\nr1(4):p5(y7),p3(y1)\nr1(7):p3(y1),p1(y5)\n\n")[0]
+    assert monitor_blame(FORBIDDEN, ok, START) == Blame("none", -1, ())
+    # sequentiality has no trap: only the end of a run decides
+    t = loads("r1(5):p9(y4),p6(y3)\nr1(9):p6(y3),p3(y1)\n\n")[0]
+    assert monitor_blame(CASES["sequentiality"].normal, t, START) == Blame("end", 1, ())
+
+
+def test_step_observation_undoes_moves_under_both_semantics():
+    step = loads("r1(6):p9(y4),p10(y10)-r2(6):p9(y4),p8(y8)\n")[0][0]
+    before = {1: frozenset({"y4"}), 2: frozenset({"y4"}), 3: frozenset({"y4"})}
+    assert step_observation(before, step, "post") == {"y10", "y8", "y4"}
+    assert step_observation(before, step, "post", frozenset({1})) == {"y8", "y4"}
+    assert step_observation(before, step, "post", frozenset({1, 2})) == {"y4"}
+    assert step_observation(before, step, "renew", frozenset({2})) == {"y4", "y10"}
+
+
+@pytest.mark.parametrize("case", ["forbidden_zone", "mutual_exclusion", "conditional_access"])
+def test_blame_step_is_the_generators_violation_step(case):
+    """The generator records the trap step from the run's own observations (nets); the blame is
+    computed from the log: the two must agree, and every blamed robot really matters."""
+    d = generate(case, 40, seed=5)
+    dfa = ltl.to_dfa(CASES[case].normal)
+    start = _start(d.meta)
+    checked = 0
+    for t, row in zip(d.trajectories, d.labels, strict=True):
+        b = monitor_blame(dfa, t, start)
+        if row["label"] == 0:
+            assert b.kind == "none"
+            continue
+        if row["violation_step"] < 0:
+            assert b.kind == "end"
+            continue
+        assert (b.kind, b.step) == ("trap", row["violation_step"])
+        checked += 1
+        # undoing every other mover's move still leaves the DFA in the trap: the blamed robots
+        # are the ones that matter
+        trace = observations(t, start)
+        q = dfa.initial if b.step == 0 else dfa.run(trace[:b.step])[-1]
+        before = _before(start, t, b.step)
+        others = frozenset(a.robot for a in t[b.step]) - set(b.robots)
+        assert dfa.table[q][dfa.code(step_observation(before, t[b.step], "post", others))] in dfa.traps
+        alone = [dfa.table[q][dfa.code(step_observation(before, t[b.step], "post", frozenset({r})))]
+                 not in dfa.traps for r in b.robots]
+        assert all(alone) or not any(alone)  # minimal sets of one robot each, or of more
+    assert checked > 0
+
+
+def _before(start, t, k):
+    where = dict(start)
+    for s in t[:k]:
+        for a in s:
+            where[a.robot] = a.y_end
+    return where
+
+
+# -- 2b. attributions of the learned model --------------------------------------------------------
+def _planted(n: int, seed: int):
+    """Label 1 iff one step has robot 2 moving into p8 (the planted step); else never p8."""
+    rng = random.Random(seed)
+    trajs, ys, where = [], [], []
+    for i in range(n):
+        steps = [tuple(Action(rng.randint(1, 4), 5.0, p, q, frozenset({f"y{p}"}), frozenset({f"y{q}"}))
+                       for p, q in [(rng.randint(1, 7), rng.randint(1, 7))])
+                 for _ in range(rng.randint(4, 8))]
+        k = -1
+        if i % 2:
+            k = rng.randrange(len(steps))
+            steps[k] = (Action(2, 5.0, 3, 8, frozenset({"y3"}), frozenset({"y8"})),)
+        trajs.append(tuple(steps))
+        ys.append(i % 2)
+        where.append(k)
+    return trajs, ys, where
+
+
+def test_token_attributions_have_one_score_per_action_and_explain_sums_them():
+    t = loads("r1(5):p9(y4),p6(y3)\nr1(9):p6(y3),p3(y1)-r2(5):p9(y4),p6(y3)\n\n")
+    v = Vocabulary.fit(t)
+    torch.manual_seed(0)
+    m = Detector(TINY, v)
+    (a,) = token_attributions(m, t, v)
+    (e,) = explain(m, t, v)
+    assert a.shape == (3,)
+    assert np.allclose(e.steps, [a[0], a[1] + a[2]])
+    assert e.robots == pytest.approx({1: a[0] + a[1], 2: a[2]})
+    assert all(p.grad is None for p in m.parameters())  # the model is left as it was
+
+
+def test_gradient_times_input_finds_the_planted_step():
+    trajs, ys, where = _planted(240, 0)
+    res = tr.fit(trajs, ys, TINY, tr.TrainConfig(epochs=12, threads=1, lr=3e-3))
+    idx = [i for i in res.split.test if ys[i] == 1] + [i for i in res.split.val if ys[i] == 1]
+    assert tr.evaluate(res, trajs, ys)["accuracy"] >= 0.9
+    exps = explain(res.model, [trajs[i] for i in idx], res.vocab)
+    hits = [e.step == where[i] for i, e in zip(idx, exps, strict=True)]
+    robots = [e.robot == 2 for e in exps]
+    chance = np.mean([1 / len(trajs[i]) for i in idx])
+    assert np.mean(hits) >= 0.8 > chance + 0.4, (np.mean(hits), chance)
+    assert np.mean(robots) >= 0.8
+
+
+def test_cli_detect_explain(tmp_path, capsys):
+    trajs, ys, where = _planted(80, 1)
+    res = tr.fit(trajs, ys, TINY, tr.TrainConfig(epochs=6, threads=1, lr=3e-3))
+    model = tmp_path / "M.pt"
+    tr.save_checkpoint(model, res)
+    log = tmp_path / "log.txt"
+    log.write_text(dumps(trajs[:10]))
+    assert main(["detect", "--explain", "--model", str(model), str(log)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0] == "index,score,label,step,robot" and len(lines) == 11
+    p = tr.predict(res.model, trajs[:10], res.vocab)
+    exps = explain(res.model, list(trajs[:10]), res.vocab)
+    for i, line in enumerate(lines[1:]):
+        index, score, label, step, robot = line.split(",")
+        assert int(index) == i and int(label) == int(p[i] >= res.threshold)
+        if int(label):
+            assert (int(step), robot) == (exps[i].step, f"r{exps[i].robot}")
+        else:
+            assert (step, robot) == ("", "")
+
+
+# -- 3. the mission-conditioned model ---------------------------------------------------------------
+_props = st.sampled_from([f"y{i}" for i in range(1, 11)]).map(ltl.Prop)
+_formulas = st.recursive(
+    _props | st.sampled_from([ltl.TRUE, ltl.FALSE]),
+    lambda inner: st.one_of(
+        *[st.builds(k, inner) for k in (ltl.Not, ltl.Next, ltl.WeakNext, ltl.Eventually, ltl.Always)],
+        *[st.builds(k, inner, inner) for k in (ltl.And, ltl.Or, ltl.Implies, ltl.Iff, ltl.Until,
+                                                ltl.Release)]),
+    max_leaves=12)
+
+
+@given(_formulas)
+def test_formula_tokens_round_trip(f):
+    tokens = cond.formula_tokens(f)
+    assert cond.parse_tokens(tokens) == f
+    assert len(tokens) == _size(f)  # one token per node of the syntax tree
+
+
+def _size(f) -> int:
+    return 1 + sum(_size(c) for c in f.children)
+
+
+@pytest.mark.parametrize("mission", [c.normal for c in CASES.values()] + [c.normal for c in HELD_OUT])
+def test_formula_tokens_of_every_mission_round_trip(mission):
+    assert cond.parse_tokens(cond.formula_tokens(mission)) == ltl.parse(mission)
+
+
+@pytest.mark.parametrize("tokens, message", [(["F", "&", "y1"], "end early"),
+                                             (["y1", "y2"], "go on after"), (["F", "("], "not a formula")])
+def test_parse_tokens_errors(tokens, message):
+    with pytest.raises(ValueError, match=message):
+        cond.parse_tokens(tokens)
+
+
+def test_mission_vocabulary_reserves_padding_and_unknown():
+    mv = cond.MissionVocabulary.fit(["F(y1 & F y2)"])
+    ids, mask = mv.batch(["F(y1 & F y2)", "F y9"])
+    assert ids.shape == (2, 5) and mask.tolist() == [[True] * 5, [True, True, False, False, False]]
+    assert ids[1, 1] == 1  # y9 was never seen: the unknown index, not a real one
+
+
+@pytest.fixture(scope="module")
+def conditioned_model():
+    t = loads("r1(5):p9(y4),p6(y3)\nr1(9):p6(y3),p3(y1)-r2(5):p9(y4),p6(y3)\n\nr1(6):p9(y4),p8(y8)\n\n")
+    v = Vocabulary.fit(t)
+    mv = cond.MissionVocabulary.fit([c.normal for c in CASES.values()])
+    torch.manual_seed(0)
+    return cond.ConditionedDetector(TINY, v, mv).eval(), t, v
+
+
+def test_conditioned_forward_shapes_mission_matters_and_padding_does_not(conditioned_model):
+    model, t, v = conditioned_model
+    b = encode(t, v)
+    a = CASES["forbidden_zone"].normal
+    with torch.no_grad():
+        ids, mask = model.missions.batch([a, a])
+        out = model(b, ids, mask)
+        assert out.shape == (2,)
+        other = model(b, *model.missions.batch([a, CASES["sequentiality"].normal]))
+        assert torch.allclose(out[0], other[0]) and not torch.allclose(out[1], other[1])
+        padded = model(b, *model.missions.batch([a, "F(" * 10 + "y1" + ")" * 10]))
+        assert torch.allclose(out[0], padded[0], atol=1e-6)  # a longer mission pads the other row
+    with pytest.raises(ValueError, match="needs the missions"):
+        model(b)
+
+
+def test_conditioned_fit_is_deterministic_and_predicts_in_order():
+    trajs, ys, _ = _planted(60, 2)
+    missions = ["F y8" if i % 3 else "G !y8" for i in range(60)]
+    s = tr.split(trajs, ys, 0)
+    tc = tr.TrainConfig(epochs=2, threads=1)
+    a, b = (cond.fit(trajs, ys, missions, s, TINY, tc) for _ in range(2))
+    for (k, x), (_, z) in zip(a.model.state_dict().items(), b.model.state_dict().items(), strict=True):
+        assert torch.equal(x, z), k
+    p = cond.predict(a.model, trajs, missions, a.vocab)
+    rev = cond.predict(a.model, trajs[::-1], missions[::-1], a.vocab)
+    assert np.allclose(p, rev[::-1], atol=1e-6)
+
+
+# -- 4. the second environment ------------------------------------------------------------------
+def test_office_floor_is_another_topology_with_the_malls_labels():
+    office = load_env("office_floor")
+    assert office.label_set == MALL.label_set
+    degree = lambda e: sorted(len(list(e.neighbours(p))) for p in e.places)  # noqa: E731
+    assert degree(office) != degree(MALL)
+    for case in CASES:  # every case's missions can be completed there
+        d = generate(case, 10, seed=0, env=office)
+        assert d.meta["environment"] == "office_floor" and len(d.trajectories) == 10

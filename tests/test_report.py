@@ -1,0 +1,118 @@
+"""Reports (issue 7): the paper's numbers as transcribed in ``nwnlib.report`` against the
+paper's LaTeX tables (parsed independently), Table I/II rows and their CSV/Markdown, the README
+blocks copied from the committed tables, and the smoke sizes of ``params.yaml``."""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import re
+from pathlib import Path
+
+import pytest
+
+from nwnlib import report
+from nwnlib.cases import CASES
+from nwnlib.config import ConfigError, Params, from_mapping, load_params, scaled
+
+ROOT = Path(__file__).resolve().parents[1]
+TEX = (Path(__file__).parent / "data" / "paper_tables.tex").read_text()
+PAPER_CASE = {"Forbidden Zone": "forbidden_zone", "Sequentiality": "sequentiality",
+              "Mutual Exclusion": "mutual_exclusion", "Conditional Access": "conditional_access",
+              "Simultaneity": "simultaneity", "Recurrency": "recurrency", "Low-Level": "low_level"}
+PAPER_METHOD = {"Simple Embedding": "onehot", "Raw Embedding": "raw", "Mean Pooling": "mean_pool",
+                "Reduced Multi-Head": "reduced_heads", "Increased Multi-Head": "increased_heads",
+                "Ours": "paper"}
+
+
+def _rows(tex: str) -> dict[str, tuple[float, ...]]:
+    out = {}
+    for line in tex.splitlines():
+        cells = [re.sub(r"\\textbf\{(.*?)\}", r"\1", c).strip() for c in line.rstrip("\\ ").split("&")]
+        if len(cells) == 5:
+            try:
+                out[cells[0]] = tuple(float(c) for c in cells[1:])
+            except ValueError:
+                continue  # the header
+    return out
+
+
+def test_table1_numbers_are_the_papers():
+    parsed = _rows(TEX[:TEX.index("Embedding Methods")])
+    assert {PAPER_CASE[k]: v for k, v in parsed.items()} == report.PAPER_TABLE1
+    assert list(report.PAPER_TABLE1) == list(CASES)
+
+
+def test_table2_numbers_are_the_papers():
+    parsed = _rows(TEX[TEX.index("Embedding Methods"):])
+    assert {PAPER_METHOD[k]: v for k, v in parsed.items()} == report.PAPER_TABLE2
+
+
+def _metrics(f1: float) -> dict:
+    return {"accuracy": f1, "precision": f1, "recall": f1, "f1": f1, "roc_auc": f1, "n": 200}
+
+
+def test_table1_rows_in_the_papers_case_order_with_every_column():
+    results = {c: {"model": _metrics(0.5), "monitor": _metrics(1.0)} for c in reversed(CASES)}
+    rows = report.table1(results)
+    assert [r["case"] for r in rows] == list(CASES)
+    assert all(set(r) == set(report.TABLE1_COLUMNS) for r in rows)
+    text = report.to_csv(rows, report.TABLE1_COLUMNS)
+    parsed = list(csv.DictReader(io.StringIO(text)))
+    assert list(parsed[0]) == list(report.TABLE1_COLUMNS)
+    assert parsed[1]["paper_f1"] == "0.9060" and parsed[1]["monitor_f1"] == "1.0000"
+
+
+def test_table2_puts_the_paper_row_last():
+    rows = [{"ablation": "paper", **_metrics(0.8)}, {"ablation": "raw", **_metrics(0.5)}]
+    out = report.table2({"rows": rows})
+    assert [r["ablation"] for r in out] == ["raw", "paper"]
+    assert out[0]["paper_f1"] == 0.511
+
+
+def test_markdown_and_csv_of_undefined_values():
+    rows = [{"case": "x", "f1": math.nan}]
+    assert "| x | nan |" in report.to_markdown(rows, ["case", "f1"])
+    assert report.to_csv(rows, ["case", "f1"]).splitlines()[1] == "x,nan"
+
+
+def test_readme_sync_replaces_only_the_marked_blocks(tmp_path):
+    (tmp_path / "t.md").write_text("| a |\n|---|\n| 1 |\n")
+    readme = tmp_path / "README.md"
+    readme.write_text("intro\n<!-- table:t -->\nold\n<!-- /table -->\nrest\n")
+    assert report.readme_sync(readme, tmp_path, check=True) == ["t"]
+    assert "old" in readme.read_text()
+    assert report.readme_sync(readme, tmp_path) == ["t"]
+    assert readme.read_text() == "intro\n<!-- table:t -->\n| a |\n|---|\n| 1 |\n<!-- /table -->\nrest\n"
+    assert report.readme_sync(readme, tmp_path) == []
+
+
+def test_readme_tables_are_the_committed_figures():
+    stale = report.readme_sync(ROOT / "README.md", ROOT / "figures", check=True)
+    assert stale == [], f"README tables differ from figures/: {stale} (run `make readme-tables`)"
+    assert "<!-- table:table1 -->" in (ROOT / "README.md").read_text()
+
+
+def test_params_yaml_loads_and_smoke_shrinks_every_size():
+    p = load_params(ROOT / "params.yaml")
+    s = scaled(Params(**{**p.__dict__, "scale": "smoke"}))
+    assert s.cases.n == p.smoke.n < p.cases.n
+    assert s.train.epochs == p.smoke.epochs < p.train.epochs and s.train.threads == p.smoke.threads
+    assert s.lowlevel.repeats == p.smoke.repeats < p.lowlevel.repeats
+    assert s.published_limit == p.smoke.published_limit and p.published_limit is None
+    assert s.beyond.held_out_n == s.beyond.cross_n == p.smoke.n < p.beyond.cross_n
+    assert list(p.cases.names) == list(CASES)
+
+
+@pytest.mark.parametrize("section, value, message", [
+    ("cases", {"names": ["forbiden_zone"]}, "unknown case 'forbiden_zone'"),
+    ("cases", {"n": 7}, "even number"),
+    ("ablation", {"configs": ["mean"]}, "unknown ablation 'mean'"),
+    ("ablation", {"layers": [0]}, "positive"),
+    ("smoke", {"epoch": 1}, "unknown key"),
+    ("beyond", {"cross_n": 7}, "even number"),
+])
+def test_new_sections_reject_bad_values(section, value, message):
+    with pytest.raises(ConfigError, match=message):
+        from_mapping(Params, {section: value}, "params.yaml")
