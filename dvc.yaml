@@ -13,7 +13,7 @@ stages:
       - notebooks/01_model_mission.ipynb
       - nwnlib/env.py
       - nwnlib/plots.py
-      - nwnlib/environments
+      - nwnlib/environments/shopping_mall.yaml
       - nwnlib/ltl
       - nwnlib/petri.py
       - nwnlib/nwn.py
@@ -47,7 +47,7 @@ stages:
       - nwnlib/lowlevel
       - nwnlib/durations.py
       - nwnlib/env.py
-      - nwnlib/environments
+      - nwnlib/environments/shopping_mall.yaml
       - nwnlib/pipeline.py
       - nwnlib/plots.py
     params:
@@ -88,7 +88,7 @@ stages:
         - nwnlib/ltl
         - nwnlib/cases.py
         - nwnlib/env.py
-        - nwnlib/environments
+        - nwnlib/environments/shopping_mall.yaml
         - nwnlib/trajlog.py
         - nwnlib/durations.py
         - nwnlib/pipeline.py
@@ -150,40 +150,6 @@ stages:
             cache: false
             x: epoch
             y: val_loss
-
-  ablation:
-    cmd: >-
-      mkdir -p build/notebooks &&
-      papermill -k python3 --cwd notebooks --no-progress-bar
-      notebooks/05_ablate_embeddings.ipynb build/notebooks/05_ablate_embeddings.ipynb
-      -p scale ${scale} -p datasets_dir ../build/datasets -p figures_dir ../figures
-    deps:
-      - notebooks/05_ablate_embeddings.ipynb
-      - build/datasets/${ablation.case}
-      - figures/metrics/train_${ablation.case}.json
-      - nwnlib/encoding.py
-      - nwnlib/model.py
-      - nwnlib/train.py
-      - nwnlib/detector_params.py
-      - nwnlib/pipeline.py
-      - nwnlib/report.py
-    params:
-      - scale
-      - seed
-      - model
-      - train
-      - ablation
-      - smoke.epochs
-      - smoke.threads
-    outs:
-      - build/notebooks/05_ablate_embeddings.ipynb
-      - figures/table2.md:
-          cache: false
-      - figures/table2.csv:
-          cache: false
-    metrics:
-      - figures/metrics/ablation.json:
-          cache: false
 
   published:
     # reads params.published.data (outside the repository, so not a DVC dependency)
@@ -249,60 +215,3 @@ stages:
       - figures/table1_f1.png:
           cache: false
 
-  beyond:
-    cmd: >-
-      mkdir -p build/notebooks &&
-      papermill -k python3 --cwd notebooks --no-progress-bar
-      notebooks/07_go_beyond.ipynb build/notebooks/07_go_beyond.ipynb
-      -p scale ${scale} -p datasets_dir ../build/datasets -p models_dir ../build/models
-      -p figures_dir ../figures
-    deps:
-      - notebooks/07_go_beyond.ipynb
-      - build/datasets
-      - build/models
-      - figures/metrics/train_forbidden_zone.json
-      - figures/metrics/train_sequentiality.json
-      - figures/metrics/train_mutual_exclusion.json
-      - figures/metrics/train_conditional_access.json
-      - figures/metrics/train_simultaneity.json
-      - figures/metrics/train_recurrency.json
-      - figures/metrics/train_low_level.json
-      - nwnlib/beyond.py
-      - nwnlib/localise.py
-      - nwnlib/attribution.py
-      - nwnlib/conditioned.py
-      - nwnlib/environments
-      - nwnlib/generate.py
-      - nwnlib/train.py
-      - nwnlib/model.py
-      - nwnlib/encoding.py
-    params:
-      - scale
-      - seed
-      - cases
-      - generator
-      - model
-      - train
-      - beyond
-      - smoke.n
-      - smoke.epochs
-      - smoke.threads
-    outs:
-      - build/notebooks/07_go_beyond.ipynb
-      - figures/localisation.md:
-          cache: false
-      - figures/localisation.csv:
-          cache: false
-      - figures/conditioned.md:
-          cache: false
-      - figures/conditioned.csv:
-          cache: false
-      - figures/cross_environment.md:
-          cache: false
-      - figures/cross_environment.csv:
-          cache: false
-      - figures/office_floor.png:
-          cache: false
-    metrics:
-      - figures/metrics/beyond.json:
-          cache: false

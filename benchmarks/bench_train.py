@@ -248,7 +248,7 @@ def bench_epoch(cache: dict, threads: int, probe: int, n_epochs: int, peak: floa
     trajs, y, gen_s = dataset(CASE, cache)
     st = Setup(trajs, y, tc)
     n_params = sum(p.numel() for p in st.model.parameters())
-    shapes = [batch_shape(b) for _, b in st.batches]
+    shapes = [batch_shape(b) for _, parts in st.batches for _, b in parts]
     real_tok, pad_tok = sum(s[2] for s in shapes), sum(s[0] * s[1] for s in shapes)
     f_real, f_pad = flops(st.model.config, st.model.width, shapes, training=True)
     print(f"generate: {gen_s:.2f} s; split {len(st.split.train)}/{len(st.split.val)}/{len(st.split.test)}; "
@@ -504,18 +504,19 @@ def bench_profile(st: Setup, threads: int, top: int) -> None:
     try:
         with profile(activities=[ProfilerActivity.CPU]) as prof:
             t0 = time.perf_counter()
-            for g, b in st.batches:
+            for g, parts in st.batches:
                 with record_function("zero_grad"):
                     opt.zero_grad()
-                with record_function("forward"):
-                    logits = model(b)
-                with record_function("loss"):
-                    loss = loss_fn(logits, y_t[g])
-                with record_function("backward"):
-                    loss.backward()
+                for part, b in parts:  # micro-batches, as train._epoch
+                    with record_function("forward"):
+                        logits = model(b)
+                    with record_function("loss"):
+                        loss = loss_fn(logits, y_t[part]) * (len(part) / len(g))
+                    with record_function("backward"):
+                        loss.backward()
+                    float(loss.detach())
                 with record_function("optimizer step"):
                     opt.step()
-                float(loss.detach())
             wall = time.perf_counter() - t0
     finally:
         for u in undo:

@@ -104,12 +104,6 @@ def test_smoke_monitor_is_exact_on_mission_cases(smoke_repo):
             assert m["monitor"]["tp"] == 0, case
 
 
-def test_smoke_table2_has_every_ablation(smoke_repo):
-    rows = list(csv.DictReader((smoke_repo / "figures" / "table2.csv").open()))
-    params = yaml.safe_load((smoke_repo / "params.yaml").read_text())
-    assert [r["ablation"] for r in rows] == [*params["ablation"]["configs"], "paper"]
-
-
 def test_smoke_published_stage(smoke_repo):
     out = json.loads((smoke_repo / "figures" / "metrics" / "published.json").read_text())
     assert out["available"] == SHARED.is_dir()
