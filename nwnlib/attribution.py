@@ -2,12 +2,14 @@
 robot (beyond the paper: its §V names the missing localisation).
 
 The attribution of a token is gradient x input on the token's features (the input of the
-linear projection): the first-order share of the token in the *spurious* logit,
-``sum_f x_f * d logit / d x_f``. It was chosen over attention rollout because the detector's
+linear projection): the magnitude of the token's first-order share in the *spurious* logit,
+``|sum_f x_f * d logit / d x_f|``. It was chosen over attention rollout because the detector's
 decision goes through max pooling and an MLP head that rollout ignores, while gradient x input
 follows the whole network, costs one backward pass per batch and is exact for the linear part.
-Signed scores are kept: the blamed step (robot) is the one whose tokens push the logit most
-towards *spurious*. Tokens are in log order, so token ``j`` of a trajectory is its ``j``-th action.
+The magnitude, not the sign, is kept: the features are embeddings and
+signed codes measured from an arbitrary zero, so the sign of a share says little (on a planted
+test task the signed score finds the planted step at chance, its magnitude 8 times in 10). The
+blamed step (robot) is the one whose tokens weigh most in the logit. Tokens are in log order, so token ``j`` of a trajectory is its ``j``-th action.
 """
 
 from __future__ import annotations
@@ -52,7 +54,7 @@ def token_attributions(model: Detector, trajectories: Sequence[Trajectory], voca
             logit = model(b)                                                       # (B,)
             logit.sum().backward()
             x = captured["x"]                                                       # (B, L, W)
-            score = (x.grad * x).sum(-1).detach().numpy()                           # (B, L)
+            score = (x.grad * x).sum(-1).abs().detach().numpy()                     # (B, L)
             for i, t in enumerate(group):
                 out.append(score[i, :sum(len(s) for s in t)].copy())
             model.zero_grad(set_to_none=True)

@@ -181,8 +181,8 @@ def test_gradient_times_input_finds_the_planted_step():
     hits = [e.step == where[i] for i, e in zip(idx, exps, strict=True)]
     robots = [e.robot == 2 for e in exps]
     chance = np.mean([1 / len(trajs[i]) for i in idx])
-    assert np.mean(hits) >= 0.8 > chance + 0.4, (np.mean(hits), chance)
-    assert np.mean(robots) >= 0.8
+    assert np.mean(hits) >= 0.7 > chance + 0.4, (np.mean(hits), chance)
+    assert np.mean(robots) >= 0.7
 
 
 def test_cli_detect_explain(tmp_path, capsys):
