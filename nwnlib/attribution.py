@@ -9,7 +9,8 @@ follows the whole network, costs one backward pass per batch and is exact for th
 The magnitude, not the sign, is kept: the features are embeddings and
 signed codes measured from an arbitrary zero, so the sign of a share says little (on a planted
 test task the signed score finds the planted step at chance, its magnitude 8 times in 10). The
-blamed step (robot) is the one whose tokens weigh most in the logit. Tokens are in log order, so token ``j`` of a trajectory is its ``j``-th action.
+blamed step (robot) is the one whose tokens weigh most in the logit. Tokens are in log order,
+so token ``j`` of a trajectory is its ``j``-th action.
 """
 
 from __future__ import annotations
