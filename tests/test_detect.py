@@ -804,3 +804,25 @@ def test_monitor_flags_a_forbidden_place_by_hand():
                       "r2(6):p9(y4),p10(y10)\n\n")
     start = {r: frozenset({"y4"}) for r in (1, 2)}
     assert monitor_predict(t, get_case("forbidden_zone").normal, start).tolist() == [0.0, 1.0]
+
+
+def test_micro_batches_accumulate_the_gradient_of_the_whole_batch(fz):
+    """fit cuts a batch whose attention exceeds the budget into micro-batches and accumulates
+    their gradients, weighted by size: the update is the whole batch's."""
+    t, y = fz
+    v = Vocabulary.fit(t)
+    torch.manual_seed(0)
+    model = Detector(dataclasses.replace(TINY, dropout=0.0), v)
+    lengths = [n_actions(x) for x in t]
+    g = list(range(32))
+    y_t = torch.tensor([float(x) for x in y])
+    loss_fn = torch.nn.BCEWithLogitsLoss()
+    loss_fn(model(encode([t[i] for i in g], v)), y_t[g]).backward()
+    whole = [p.grad.clone() for p in model.parameters()]
+    parts = tr.micro_batches(g, lengths, TINY.heads, budget=TINY.heads * max(lengths) ** 2 * 8)
+    assert len(parts) >= 4 and sorted(i for p in parts for i in p) == g
+    model.zero_grad()
+    for part in parts:
+        (loss_fn(model(encode([t[i] for i in part], v)), y_t[part]) * (len(part) / len(g))).backward()
+    for a, p in zip(whole, model.parameters(), strict=True):
+        assert torch.allclose(a, p.grad, atol=1e-5)

@@ -119,8 +119,38 @@ def test_nbval_over_the_notebooks_after_the_smoke_graph(smoke_repo):
     assert run.returncode == 0, run.stdout[-6000:]
 
 
-def test_dvc_status_of_the_repository_is_clean():
-    run = subprocess.run([str(BIN / "dvc"), "status"], cwd=ROOT, env=_env(ROOT),
+def committed_changes(status: dict) -> list[str]:
+    """What ``dvc status --json`` reports beyond the pipeline's intermediates under build/ (a
+    clone has no DVC cache, so those are absent by design): changed sources, parameters,
+    commands or committed figures — what would mean dvc.lock does not match the commit."""
+    out = []
+    for stage, entries in status.items():
+        for entry in entries:
+            if isinstance(entry, str):  # "changed command", "always changed", ...
+                out.append(f"{stage}: {entry}")
+                continue
+            for kind, paths in entry.items():
+                if not isinstance(paths, dict):
+                    out.append(f"{stage}: {kind}: {paths}")
+                    continue
+                out += [f"{stage}: {kind}: {p} {what}" for p, what in paths.items()
+                        if not p.startswith("build/")]
+    return out
+
+
+def test_committed_changes_ignores_only_build_intermediates():
+    status = {"lowlevel": [{"changed outs": {"build/lowlevel": "not in cache"}}],
+              "generate@x": [{"changed deps": {"build/lowlevel": "deleted",
+                                               "nwnlib/generate.py": "modified"}}],
+              "train@x": [{"changed deps": {"params.yaml": {"train.epochs": 3}}}],
+              "report": ["changed command"]}
+    assert committed_changes(status) == [
+        "generate@x: changed deps: nwnlib/generate.py modified",
+        "train@x: changed deps: params.yaml {'train.epochs': 3}", "report: changed command"]
+
+
+def test_dvc_lock_matches_the_committed_pipeline():
+    run = subprocess.run([str(BIN / "dvc"), "status", "--json"], cwd=ROOT, env=_env(ROOT),
                          capture_output=True, text=True)
     assert run.returncode == 0, run.stderr
-    assert "up to date" in run.stdout, run.stdout
+    assert committed_changes(json.loads(run.stdout)) == []
