@@ -819,8 +819,10 @@ def test_micro_batches_accumulate_the_gradient_of_the_whole_batch(fz):
     loss_fn = torch.nn.BCEWithLogitsLoss()
     loss_fn(model(encode([t[i] for i in g], v)), y_t[g]).backward()
     whole = [p.grad.clone() for p in model.parameters()]
-    parts = tr.micro_batches(g, lengths, TINY.heads, budget=TINY.heads * max(lengths) ** 2 * 8)
-    assert len(parts) >= 4 and sorted(i for p in parts for i in p) == g
+    budget = TINY.heads * max(lengths) ** 2
+    while len(parts := tr.micro_batches(g, lengths, TINY.heads, budget)) < 4:
+        budget //= 2
+    assert sorted(i for p in parts for i in p) == g
     model.zero_grad()
     for part in parts:
         (loss_fn(model(encode([t[i] for i in part], v)), y_t[part]) * (len(part) / len(g))).backward()
