@@ -23,6 +23,7 @@ from .cases import Case
 from .config import Params
 from .env import load as load_env
 from .localise import monitor_blame
+from .pipeline import _rounded, _start_labels
 
 __all__ = ["HELD_OUT", "conditioned", "cross_environment", "localisation"]
 
@@ -37,10 +38,6 @@ HELD_OUT: tuple[Case, ...] = (
     Case("either_or", "((F y5 & G !y6) | (F y6 & G !y5)) & F y3", "F y5 & F y6 & F y3",
          "visit y5 or y6, not both, and y3 (spurious: both)"),
 )
-
-
-def _rounded(m: dict[str, Any]) -> dict[str, Any]:
-    return {k: (round(v, 4) if isinstance(v, float) else v) for k, v in m.items()}
 
 
 def conditioned(params: Params, datasets_dir: str | Path) -> dict[str, Any]:
@@ -125,7 +122,7 @@ def localisation(data_dir: str | Path, model_path: str | Path) -> dict[str, Any]
     if ck["extra"].get("dataset_hash") != train.dataset_hash(data.trajectories):
         raise ValueError(f"{model_path} was not trained on {data_dir} (dataset hashes differ)")
     env = load_env(data.meta["environment"])
-    start = {int(r[1:]): env.labels(p) for r, p in data.meta["team_start"].items()}
+    start = _start_labels(env, data.meta["team_start"])
     dfa = ltl.to_dfa(data.meta["missions"]["normal"])
     labels = data.labels.set_index("index")
     idx = [i for i in ck["extra"]["test_indices"] if data.y[i] == 1]

@@ -17,6 +17,7 @@ import random
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 import torch
@@ -28,7 +29,7 @@ from .encoding import Batch, Vocabulary, encode, sinusoidal
 from .model import Detector
 from .trajlog import Trajectory
 
-__all__ = ["ConditionedDetector", "ConditionedResult", "MissionVocabulary", "fit",
+__all__ = ["ConditionedDetector", "ConditionedResult", "MissionBatch", "MissionVocabulary", "fit",
            "formula_tokens", "parse_tokens", "predict"]
 
 _UNARY = {ltl.Not: "!", ltl.Next: "X", ltl.WeakNext: "N", ltl.Eventually: "F", ltl.Always: "G"}
@@ -104,12 +105,12 @@ class MissionVocabulary:
 
     @staticmethod
     def fit(missions: Sequence[str]) -> MissionVocabulary:
-        props = sorted({t for m in missions for t in formula_tokens(m) if t not in OPERATORS},
+        props = sorted({t for m in set(missions) for t in _mission_tokens(m) if t not in OPERATORS},
                        key=lambda p: (len(p), p))
         return MissionVocabulary({t: i + 2 for i, t in enumerate((*OPERATORS, *props))})
 
     def ids(self, mission: str) -> list[int]:
-        return [self.tokens.get(t, 1) for t in formula_tokens(mission)]
+        return [self.tokens.get(t, 1) for t in _mission_tokens(mission)]
 
     def batch(self, missions: Sequence[str]) -> tuple[torch.Tensor, torch.Tensor]:
         """Padded ids ``(B, M)`` and mask ``(B, M)``."""
@@ -121,8 +122,18 @@ class MissionVocabulary:
         return ids, ids > 0
 
 
+@dataclass
+class MissionBatch:
+    """Action tokens of a batch with their missions' formula tokens ``(B, M)`` and mask."""
+
+    actions: Batch
+    ids: torch.Tensor
+    mask: torch.Tensor
+
+
 class ConditionedDetector(Detector):
-    """``Detector`` with the mission's formula tokens as a prefix the action tokens attend to."""
+    """``Detector`` with the mission's formula tokens as a prefix the action tokens attend to;
+    ``forward`` takes a :class:`MissionBatch` (so ``train``'s epoch and validation loops serve)."""
 
     def __init__(self, config: ModelConfig, vocab: Vocabulary, missions: MissionVocabulary):
         super().__init__(config, vocab)
@@ -130,10 +141,10 @@ class ConditionedDetector(Detector):
         self.mission_emb = nn.Embedding(len(missions.tokens) + 2, config.d_model, padding_idx=0)
         self.segment = nn.Embedding(2, config.d_model)  # 0: mission token, 1: action token
 
-    def forward(self, b: Batch, mission_ids: torch.Tensor | None = None,
-                mission_mask: torch.Tensor | None = None) -> torch.Tensor:
-        if mission_ids is None:
-            raise ValueError("a ConditionedDetector needs the missions of the batch")
+    def forward(self, mb: MissionBatch) -> torch.Tensor:
+        if not isinstance(mb, MissionBatch):
+            raise ValueError("a ConditionedDetector needs the missions of the batch (a MissionBatch)")
+        b, mission_ids, mission_mask = mb.actions, mb.ids, mb.mask
         x = self.proj(self.tokens(b)) + self.segment.weight[1]                    # (B, L, d)
         m = mission_ids.shape[1]
         pos = sinusoidal(torch.arange(m), self.config.d_model)                    # (M, d)
@@ -159,31 +170,40 @@ class ConditionedResult:
     seconds: float = 0.0
 
 
+@lru_cache(maxsize=1024)
+def _mission_tokens(mission: str) -> tuple[str, ...]:
+    return tuple(formula_tokens(mission))  # one parse per mission, not per trajectory
+
+
+def _mission_batch(trajectories, missions, part, vocab, mvocab) -> MissionBatch:
+    return MissionBatch(encode([trajectories[i] for i in part], vocab),
+                        *mvocab.batch([missions[i] for i in part]))
+
+
 def _encoded(trajectories, missions, groups, vocab, mvocab, lengths, heads):
-    out = []
-    for g in groups:
-        parts = []
-        for part in train.micro_batches(g, lengths, heads):
-            ids, mask = mvocab.batch([missions[i] for i in part])
-            parts.append((part, encode([trajectories[i] for i in part], vocab), ids, mask))
-        out.append((g, parts))
-    return out
+    """As ``train._encoded``: ``(indices, [(part indices, MissionBatch), ...])`` per batch."""
+    return [(g, [(part, _mission_batch(trajectories, missions, part, vocab, mvocab))
+                 for part in train.micro_batches(g, lengths, heads)]) for g in groups]
+
+
+def _lengths(trajectories, missions) -> list[int]:
+    """Tokens per run: its actions and its mission's formula tokens."""
+    return [sum(len(s) for s in t) + len(_mission_tokens(m))
+            for t, m in zip(trajectories, missions, strict=True)]
 
 
 def predict(model: ConditionedDetector, trajectories: Sequence[Trajectory],
             missions: Sequence[str], vocab: Vocabulary, batch_size: int = 256) -> np.ndarray:
     """Probability of *spurious* of each trajectory under its mission."""
     model.eval()
-    lengths = [sum(len(s) for s in t) + len(formula_tokens(m))
-               for t, m in zip(trajectories, missions, strict=True)]
+    lengths = _lengths(trajectories, missions)
     order = sorted(range(len(trajectories)), key=lambda i: lengths[i])
     out = np.zeros(len(trajectories))
     with torch.no_grad():
         for k in range(0, len(order), batch_size):
             for g in train.micro_batches(order[k:k + batch_size], lengths, model.config.heads):
-                ids, mask = model.missions.batch([missions[i] for i in g])
-                b = encode([trajectories[i] for i in g], vocab)
-                out[g] = torch.sigmoid(model(b, ids, mask)).numpy()
+                mb = _mission_batch(trajectories, missions, g, vocab, model.missions)
+                out[g] = torch.sigmoid(model(mb)).numpy()
     return out
 
 
@@ -199,8 +219,7 @@ def fit(trajectories: Sequence[Trajectory], y: Sequence[int], missions: Sequence
     opt = torch.optim.Adam(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
     loss_fn = nn.BCEWithLogitsLoss()
     y_t = torch.tensor([float(v) for v in y])
-    lengths = [sum(len(s) for s in t) + len(formula_tokens(m))
-               for t, m in zip(trajectories, missions, strict=True)]
+    lengths = _lengths(trajectories, missions)
     rng = random.Random(tc.seed)
     batches = _encoded(trajectories, missions, train._batches(split.train, lengths, tc.batch_size,
                                                               rng), vocab, mvocab, lengths,
@@ -210,32 +229,12 @@ def fit(trajectories: Sequence[Trajectory], y: Sequence[int], missions: Sequence
         for p in parts]
     vocab.unknown.clear()
 
-    def validate() -> tuple[float, np.ndarray, np.ndarray]:
-        model.eval()
-        total, probs, ys = 0.0, [], []
-        with torch.no_grad():
-            for part, b, ids, mask in val:
-                logit = model(b, ids, mask)
-                total += float(loss_fn(logit, y_t[part])) * len(part)
-                probs.append(torch.sigmoid(logit).numpy())
-                ys.append(y_t[part].numpy())
-        return total / len(split.val), np.concatenate(probs), np.concatenate(ys)
+    val_y = np.array([y[i] for part, _ in val for i in part])
 
     best, best_loss, since, history, best_epoch = None, math.inf, 0, [], 0
     for epoch in range(tc.epochs):
-        model.train()
-        order = list(range(len(batches)))
-        rng.shuffle(order)
-        total = 0.0
-        for k in order:
-            g, parts = batches[k]
-            opt.zero_grad()
-            for part, b, ids, mask in parts:
-                loss = loss_fn(model(b, ids, mask), y_t[part]) * (len(part) / len(g))
-                loss.backward()
-                total += float(loss.detach()) * len(g)
-            opt.step()
-        val_loss, val_p, val_y = validate()
+        total = train._epoch(model, opt, loss_fn, y_t, batches, rng)
+        val_loss, val_p = train._evaluate_batches(model, val, y_t, loss_fn)
         history.append({"epoch": epoch + 1, "train_loss": total / len(split.train),
                         "val_loss": val_loss, "val_f1": train.metrics(val_y, val_p, 0.5)["f1"]})
         if best is None or val_loss < best_loss - tc.min_delta:
@@ -246,6 +245,6 @@ def fit(trajectories: Sequence[Trajectory], y: Sequence[int], missions: Sequence
             if since >= tc.patience:
                 break
     model.load_state_dict(best)
-    _, val_p, val_y = validate()
+    _, val_p = train._evaluate_batches(model, val, y_t, loss_fn)
     return ConditionedResult(model, vocab, train.best_threshold(val_y, val_p), history, best_epoch,
                              time.perf_counter() - t0)

@@ -92,6 +92,11 @@ def test_blame_of_a_satisfied_run_and_of_a_run_decided_at_its_end():
     assert monitor_blame(CASES["sequentiality"].normal, t, START) == Blame("end", 1, ())
 
 
+def test_blame_of_an_empty_trajectory_is_an_error():
+    with pytest.raises(ValueError, match="empty trajectory"):
+        monitor_blame(FORBIDDEN, (), START)
+
+
 def test_step_observation_undoes_moves_under_both_semantics():
     step = loads("r1(6):p9(y4),p10(y10)-r2(6):p9(y4),p8(y8)\n")[0][0]
     before = {1: frozenset({"y4"}), 2: frozenset({"y4"}), 3: frozenset({"y4"})}
@@ -261,12 +266,11 @@ def test_conditioned_forward_shapes_mission_matters_and_padding_does_not(conditi
     b = encode(t, v)
     a = CASES["forbidden_zone"].normal
     with torch.no_grad():
-        ids, mask = model.missions.batch([a, a])
-        out = model(b, ids, mask)
+        out = model(cond.MissionBatch(b, *model.missions.batch([a, a])))
         assert out.shape == (2,)
-        other = model(b, *model.missions.batch([a, CASES["sequentiality"].normal]))
+        other = model(cond.MissionBatch(b, *model.missions.batch([a, CASES["sequentiality"].normal])))
         assert torch.allclose(out[0], other[0]) and not torch.allclose(out[1], other[1])
-        padded = model(b, *model.missions.batch([a, "F(" * 10 + "y1" + ")" * 10]))
+        padded = model(cond.MissionBatch(b, *model.missions.batch([a, "F(" * 10 + "y1" + ")" * 10])))
         assert torch.allclose(out[0], padded[0], atol=1e-6)  # a longer mission pads the other row
     with pytest.raises(ValueError, match="needs the missions"):
         model(b)

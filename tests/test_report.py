@@ -105,6 +105,18 @@ def test_params_yaml_loads_and_smoke_shrinks_every_size():
     assert list(p.cases.names) == list(CASES)
 
 
+def test_pipeline_load_names_a_bad_scale(tmp_path):
+    from nwnlib import pipeline
+
+    f = tmp_path / "params.yaml"
+    f.write_text("scale: smoke\n")
+    with pytest.raises(ValueError, match="scale: expected 'full' or 'smoke', got 'tiny'"):
+        pipeline.load(f, "tiny")
+    f.write_text("scale: huge\n")
+    with pytest.raises(ConfigError, match="params.yaml: scale: expected one of"):
+        pipeline.load(f)
+
+
 @pytest.mark.parametrize("section, value, message", [
     ("cases", {"names": ["forbiden_zone"]}, "unknown case 'forbiden_zone'"),
     ("cases", {"n": 7}, "even number"),
