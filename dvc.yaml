@@ -151,6 +151,73 @@ stages:
             x: epoch
             y: val_loss
 
+  ablation:
+    foreach: ${ablation.configs}
+    do:
+      cmd: >-
+        mkdir -p build/notebooks &&
+        papermill -k python3 --cwd notebooks --no-progress-bar
+        notebooks/05_ablate_embeddings.ipynb build/notebooks/05_ablate_embeddings_${item}.ipynb
+        -p scale ${scale} -p run ${item} -p datasets_dir ../build/datasets -p figures_dir ../figures
+      deps:
+        - notebooks/05_ablate_embeddings.ipynb
+        - build/datasets/${ablation.case}
+        - figures/metrics/train_${ablation.case}.json
+        - nwnlib/encoding.py
+        - nwnlib/model.py
+        - nwnlib/train.py
+        - nwnlib/detector_params.py
+        - nwnlib/pipeline.py
+      params:
+        - scale
+        - seed
+        - model
+        - train
+        - ablation.case
+        - ablation.configs
+        - ablation.layers
+        - ablation.epochs
+        - smoke.epochs
+        - smoke.threads
+      outs:
+        - build/notebooks/05_ablate_embeddings_${item}.ipynb
+      metrics:
+        - figures/metrics/ablation_${item}.json:
+            cache: false
+
+  layers:
+    foreach: ${ablation.layers}
+    do:
+      cmd: >-
+        mkdir -p build/notebooks &&
+        papermill -k python3 --cwd notebooks --no-progress-bar
+        notebooks/05_ablate_embeddings.ipynb build/notebooks/05_ablate_embeddings_layers_${item}.ipynb
+        -p scale ${scale} -p run layers_${item} -p datasets_dir ../build/datasets -p figures_dir ../figures
+      deps:
+        - notebooks/05_ablate_embeddings.ipynb
+        - build/datasets/${ablation.case}
+        - figures/metrics/train_${ablation.case}.json
+        - nwnlib/encoding.py
+        - nwnlib/model.py
+        - nwnlib/train.py
+        - nwnlib/detector_params.py
+        - nwnlib/pipeline.py
+      params:
+        - scale
+        - seed
+        - model
+        - train
+        - ablation.case
+        - ablation.configs
+        - ablation.layers
+        - smoke.epochs
+        - smoke.threads
+      outs:
+        - build/notebooks/05_ablate_embeddings_layers_${item}.ipynb
+      metrics:
+        - figures/metrics/ablation_layers_${item}.json:
+            cache: false
+
   published:
     # reads params.published.data (outside the repository, so not a DVC dependency)
     cmd: >-
@@ -188,6 +255,89 @@ stages:
       - figures/metrics/published.json:
           cache: false
 
+  beyond:
+    cmd: >-
+      mkdir -p build/notebooks &&
+      papermill -k python3 --cwd notebooks --no-progress-bar
+      notebooks/07_go_beyond.ipynb build/notebooks/07_go_beyond.ipynb
+      -p scale ${scale} -p datasets_dir ../build/datasets -p models_dir ../build/models
+      -p figures_dir ../figures
+    deps:
+      - notebooks/07_go_beyond.ipynb
+      - build/datasets/forbidden_zone
+      - build/datasets/sequentiality
+      - build/datasets/mutual_exclusion
+      - build/datasets/conditional_access
+      - build/datasets/simultaneity
+      - build/datasets/recurrency
+      - build/datasets/low_level
+      - build/models/forbidden_zone.pt
+      - build/models/sequentiality.pt
+      - build/models/mutual_exclusion.pt
+      - build/models/conditional_access.pt
+      - build/models/simultaneity.pt
+      - build/models/recurrency.pt
+      - build/models/low_level.pt
+      - figures/metrics/train_forbidden_zone.json
+      - figures/metrics/train_sequentiality.json
+      - figures/metrics/train_mutual_exclusion.json
+      - figures/metrics/train_conditional_access.json
+      - figures/metrics/train_simultaneity.json
+      - figures/metrics/train_recurrency.json
+      - figures/metrics/train_low_level.json
+      - nwnlib/beyond.py
+      - nwnlib/conditioned.py
+      - nwnlib/attribution.py
+      - nwnlib/localise.py
+      - nwnlib/generate.py
+      - nwnlib/nwn.py
+      - nwnlib/cases.py
+      - nwnlib/ltl
+      - nwnlib/env.py
+      - nwnlib/environments/shopping_mall.yaml
+      - nwnlib/environments/office_floor.yaml
+      - nwnlib/encoding.py
+      - nwnlib/model.py
+      - nwnlib/train.py
+      - nwnlib/detector_params.py
+      - nwnlib/pipeline.py
+      - nwnlib/plots.py
+    params:
+      - scale
+      - seed
+      - environment.name
+      - generator
+      - model
+      - train
+      - cases.names
+      - beyond
+      - smoke.n
+      - smoke.epochs
+      - smoke.threads
+    outs:
+      - build/notebooks/07_go_beyond.ipynb
+      - figures/localisation.md:
+          cache: false
+      - figures/localisation.csv:
+          cache: false
+      - figures/conditioned.md:
+          cache: false
+      - figures/conditioned.csv:
+          cache: false
+      - figures/cross_environment.md:
+          cache: false
+      - figures/cross_environment.csv:
+          cache: false
+      - figures/office_floor.png:
+          cache: false
+      - figures/robot_timing.md:
+          cache: false
+      - figures/robot_timing.csv:
+          cache: false
+    metrics:
+      - figures/metrics/beyond.json:
+          cache: false
+
   report:
     cmd: >-
       mkdir -p build/notebooks &&
@@ -204,8 +354,17 @@ stages:
       - figures/metrics/train_simultaneity.json
       - figures/metrics/train_recurrency.json
       - figures/metrics/train_low_level.json
+      - figures/metrics/ablation_onehot.json
+      - figures/metrics/ablation_raw.json
+      - figures/metrics/ablation_mean_pool.json
+      - figures/metrics/ablation_reduced_heads.json
+      - figures/metrics/ablation_increased_heads.json
+      - figures/metrics/ablation_layers_1.json
+      - figures/metrics/ablation_layers_2.json
     params:
       - cases.names
+      - model.layers
+      - ablation
     outs:
       - build/notebooks/08_report_tables.ipynb
       - figures/table1.md:
@@ -214,4 +373,14 @@ stages:
           cache: false
       - figures/table1_f1.png:
           cache: false
-
+      - figures/table2.md:
+          cache: false
+      - figures/table2.csv:
+          cache: false
+      - figures/layers.md:
+          cache: false
+      - figures/layers.csv:
+          cache: false
+    metrics:
+      - figures/metrics/ablation.json:
+          cache: false

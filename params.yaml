@@ -70,6 +70,7 @@ ablation:              # Table II: the paper's ablations of `model`, on one case
   case: simultaneity
   configs: [onehot, raw, mean_pool, reduced_heads, increased_heads]
   layers: [1, 2]       # numbers of layers L compared on validation loss (the chosen one is reported)
+  epochs: 10           # at most, per ablation (the paper model's run on simultaneity stopped at 10)
 published:             # the authors' ShoppingMall files (skipped, and said so, when absent)
   data: ../shared/data/authors/ShoppingMall   # relative to the repository root
   datasets: ["1", "2", "3", "4", "5", "6", "7_1", "7_2"]

@@ -23,6 +23,7 @@ from pathlib import Path
 
 from nwnlib import ltl, trajlog
 from nwnlib.env import load
+from nwnlib.pipeline import PUBLISHED_MISSIONS
 from nwnlib.replay import replay
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -30,17 +31,16 @@ DEFAULT_DATA = ROOT.parent / "shared" / "data" / "authors" / "ShoppingMall"
 
 PHI = "G(!y7 & !y8 & !y9 & !y10)"
 D4 = "F((y9 | y7) & F(y5 & y6)) & G !y3"
+NORMAL = {f"Dataset{k}": f for k, f in PUBLISHED_MISSIONS.items()}  # the pipeline's, NOTES.md
 MISSIONS = {  # file: {mission name: formula}, NOTES.md "Missions behind the files"
-    "Dataset1": {"normal": "F(y8 & F(y7 & F y5)) & G(!y10 & !y9 & !y6)",
-                 "spurious": "F(y8 & F(y7 & F y5))"},
-    "Dataset2": {"normal": "F(y3 & F(y2 & F(y6 & F(y5 & F y1)))) & G(!y10 & !y9 & !y8 & !y7) "
-                           "& G(y1 -> y5)",
+    "Dataset1": {"normal": NORMAL["Dataset1"], "spurious": "F(y8 & F(y7 & F y5))"},
+    "Dataset2": {"normal": NORMAL["Dataset2"],
                  "spurious": "F(y3 & F(y1 & F(y5 & F(y6 & F y2)))) & G(!y10 & !y9 & !y8 & !y7) "
                              "& G(y2 -> y6)"},
-    "Dataset3": {"normal": "F(y8 & y7 & y9 & y10)", "spurious": "F y8 & F y7 & F y9 & F y10"},
+    "Dataset3": {"normal": NORMAL["Dataset3"], "spurious": "F y8 & F y7 & F y9 & F y10"},
     "Dataset4": {"normal": D4, "spurious A": D4.replace("(y9 | y7)", "(y9 & y7)"),
                  "spurious B": D4.replace("(y9 | y7)", "y7")},
-    "Dataset6": {"normal": f"F(y5 | y6) & G !(y5 & y6) & {PHI}", "spurious": f"F(y4 & y5) & {PHI}"},
+    "Dataset6": {"normal": NORMAL["Dataset6"], "spurious": f"F(y4 & y5) & {PHI}"},
 }
 _SEG123 = [("normal", 0, 1000, "normal"), ("spurious", 1000, 1600, "spurious"),
            ("normal slow", 1600, 1750, "normal"), ("normal fast", 1750, 1900, "normal"),

@@ -1,8 +1,9 @@
 """Experiments beyond the paper (its §V limitations), run by notebook 07: localising the anomaly
 (which step, which robot) with the exact monitor and with the learned detector's attributions,
 against the generator's ground truth; one detector for all cases conditioned on the mission,
-tested on the cases and on missions held out of training (:data:`HELD_OUT`); and the per-case
-detectors across environments (the mall and ``office_floor``).
+tested on the cases and on missions held out of training (:data:`HELD_OUT`); the per-case
+detectors across environments (the mall and ``office_floor``); and, for the low-level case, how
+much of its timing signal a per-robot statistic recovers (:func:`robot_timing`) beside the model.
 
 Ground truth (``labels.csv`` of a generated dataset): ``violation_step``, the step at which a
 spurious run first left the normal mission's language (the monitor's trap step; -1 when only the
@@ -12,6 +13,7 @@ Like ``pipeline``, this module sits above the formal core and the learner.
 
 from __future__ import annotations
 
+import math
 import warnings
 from pathlib import Path
 from typing import Any
@@ -25,7 +27,8 @@ from .env import load as load_env
 from .localise import monitor_blame
 from .pipeline import _rounded, _start_labels
 
-__all__ = ["HELD_OUT", "conditioned", "cross_environment", "localisation"]
+__all__ = ["HELD_OUT", "conditioned", "cross_environment", "localisation", "robot_timing",
+           "timing_statistic"]
 
 # Missions never seen in training, on the mall, with the operators of the seven cases.
 HELD_OUT: tuple[Case, ...] = (
@@ -153,3 +156,64 @@ def localisation(data_dir: str | Path, model_path: str | Path) -> dict[str, Any]
             "robot_vs_monitor_blame": {"n": len(blame_rows),
                                        "model": round(float(np.mean(blame_rows)), 4)
                                        if blame_rows else None}}
+
+
+def timing_statistic(trajectory: trajlog.Trajectory, log_mean: dict[tuple[int, int], float],
+                     log_sd: float) -> float:
+    """The largest |z| over robots of the mean log-duration excess of a robot's moves over each
+    move's nominal log mean (``log_mean``, from the training split's normal runs), scaled by
+    ``log_sd`` and sqrt(number of moves): one robot slow or fast throughout scores high.
+
+    >>> from nwnlib.trajlog import loads
+    >>> t = loads("r1(10):p9(y4),p6(y3)-r2(5):p9(y4),p8(y8)\\n")[0]
+    >>> round(timing_statistic(t, {(9, 6): math.log(5), (9, 8): math.log(5)}, 0.2), 2)
+    3.47
+    """
+    excess: dict[int, list[float]] = {}
+    for step in trajectory:
+        for a in step:
+            mean = log_mean.get((a.p_start, a.p_end))
+            if mean is not None:
+                excess.setdefault(a.robot, []).append(math.log(max(a.duration, 1e-9)) - mean)
+    return max((abs(float(np.mean(v))) * math.sqrt(len(v)) / log_sd for v in excess.values()),
+               default=0.0)
+
+
+def robot_timing(params: Params, data_dir: str | Path, model_path: str | Path) -> dict[str, Any]:
+    """On the low-level case: :func:`timing_statistic` (move means from the training split's
+    normal runs, threshold on validation) beside the train stage's model (``model_path``, its
+    threshold), per anomaly variant, on that model's test split."""
+    from . import train
+
+    data = trajlog.read_dataset(data_dir)
+    y = data.y
+    model, vocab, model_threshold, ck = train.load_checkpoint(model_path)
+    s = train.split(data.trajectories, y, params.train.seed, params.train.val_fraction,
+                    params.train.test_fraction)
+    if list(s.test) != list(ck["extra"]["test_indices"]):
+        raise ValueError(f"{data_dir}: the split differs from the test split of {model_path}")
+    logs: dict[tuple[int, int], list[float]] = {}
+    for i in s.train:
+        if y[i] == 0:
+            for step in data.trajectories[i]:
+                for a in step:
+                    logs.setdefault((a.p_start, a.p_end), []).append(math.log(max(a.duration, 1e-9)))
+    log_mean = {m: float(np.mean(v)) for m, v in logs.items()}
+    log_sd = float(np.sqrt(np.mean([np.var(v) for v in logs.values()])))
+    score = {i: timing_statistic(data.trajectories[i], log_mean, log_sd) for i in (*s.val, *s.test)}
+    top = max(score.values()) or 1.0
+    p_val = np.array([score[i] / top for i in s.val])
+    threshold = train.best_threshold(np.array([y[i] for i in s.val]), p_val)
+    p_test = np.array([score[i] / top for i in s.test])
+    y_test = [y[i] for i in s.test]
+    model_p = train.predict(model, [data.trajectories[i] for i in s.test], vocab)
+    variant = data.labels.set_index("index")["variant"]
+    rows = {}
+    for v in sorted(set(variant[i] for i in s.test)):
+        m = np.array([variant[i] == v for i in s.test])
+        rows[v] = {"n": int(m.sum()),
+                   "model_flagged": round(float((model_p[m] >= model_threshold).mean()), 4),
+                   "timing_flagged": round(float((p_test[m] >= threshold).mean()), 4)}
+    return {"case": data.meta["case"], "log_sd_per_move": round(log_sd, 4),
+            "timing_statistic": _rounded(train.metrics(y_test, p_test, threshold)),
+            "model": _rounded(train.metrics(y_test, model_p, model_threshold)), "by_variant": rows}

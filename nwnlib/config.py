@@ -63,11 +63,13 @@ class CasesParams:
 @dataclass(frozen=True)
 class AblationParams:
     """``ablation``: the paper's Table II rows (named configurations of ``model``) on one case,
-    and the numbers of layers L compared on validation."""
+    each trained for at most ``epochs`` epochs, and the numbers of layers L compared on
+    validation (trained as ``train`` says)."""
 
     case: str = "simultaneity"
     configs: tuple[str, ...] = ("onehot", "raw", "mean_pool", "reduced_heads", "increased_heads")
     layers: tuple[int, ...] = (1, 2)
+    epochs: int = 10
 
     def __post_init__(self) -> None:
         from .detector_params import ABLATIONS
@@ -77,6 +79,8 @@ class AblationParams:
                 raise ValueError(f"unknown ablation {name!r} (ablations: {', '.join(ABLATIONS)})")
         if not self.layers or min(self.layers) < 1:
             raise ValueError(f"layers must be positive numbers, got {list(self.layers)}")
+        if self.epochs < 1:
+            raise ValueError(f"epochs must be at least 1, got {self.epochs}")
 
 
 @dataclass(frozen=True)
@@ -160,6 +164,7 @@ def scaled(params: Params) -> Params:
         params, cases=dataclasses.replace(params.cases, n=s.n),
         train=dataclasses.replace(params.train, epochs=min(s.epochs, params.train.epochs),
                                   threads=s.threads),
+        ablation=dataclasses.replace(params.ablation, epochs=min(s.epochs, params.ablation.epochs)),
         beyond=dataclasses.replace(params.beyond, held_out_n=s.n, cross_n=s.n,
                                    conditioned_epochs=min(s.epochs, params.beyond.conditioned_epochs)),
         lowlevel=dataclasses.replace(params.lowlevel, repeats=s.repeats,

@@ -8,7 +8,7 @@ when ``scale: smoke``) and plain paths, and return JSON-ready dictionaries:
 * :func:`generate_case` — one case's dataset, timed by the nominal table (paper §III-B, §IV-A),
 * :func:`train_case` — the detector of one case, evaluated on its test split beside the exact
   monitor of the normal mission and the bag-of-transitions baseline (paper §IV-B, Table I),
-* :func:`ablation` — the paper's ablations and the choice of the number of layers (Table II),
+* :func:`ablation_run` — one of the paper's ablations, or one number of layers (Table II),
 * :func:`published` — the detector on the authors' ShoppingMall files, with README labels and
   with labels recomputed by replay (issue "Detection", tables (a) and (b)).
 
@@ -30,7 +30,7 @@ from .config import Params, load_params, scaled
 from .env import Environment
 from .env import load as load_env
 
-__all__ = ["PROFILES", "ablation", "generate_case", "load", "load_tables", "lowlevel_tables",
+__all__ = ["PROFILES", "ablation_run", "generate_case", "load", "load_tables", "lowlevel_tables",
            "monitor_scores", "published", "train_case"]
 
 PROFILES = ("nominal", "slow", "fast")  # the duration tables of the lowlevel stage
@@ -188,37 +188,48 @@ def train_case(params: Params, case: str, data_dir: str | Path, model_path: str 
 
 
 # -- ablation ----------------------------------------------------------------------------------
-def ablation(params: Params, data_dir: str | Path, paper_row: dict[str, Any],
-             progress: bool = False) -> dict[str, Any]:
-    """Table II: each ablation of ``params.model`` trained on the ablation case's dataset and
-    tested on the same split; ``paper_row`` is the train stage's result for that case (the
-    unablated model). Also each number of layers of ``ablation.layers``, compared on validation
-    loss only; the result names the best one."""
+def ablation_run(params: Params, data_dir: str | Path, run: str, paper_row: dict[str, Any],
+                 progress: bool = False) -> dict[str, Any]:
+    """One row of Table II or of the choice of L, on the ablation case's dataset and the split of
+    the train stage. ``run`` is an ablation of ``ablation.configs`` (``params.model`` with it
+    applied, at most ``ablation.epochs`` epochs) or ``layers_N`` (``params.model`` with N layers,
+    trained as ``train`` says, compared on validation loss). ``paper_row`` is the train stage's
+    result for the case: ``layers_N`` of the configured N is that run, not trained again.
+
+    >>> try:
+    ...     ablation_run(load(scale="smoke"), ".", "mean", {})
+    ... except ValueError as exc:
+    ...     print(str(exc)[:55])
+    unknown run 'mean': expected one of onehot, raw, mean_p
+    """
     from . import train
     from .detector_params import ablated
 
-    data = trajlog.read_dataset(data_dir)
-    rows = []
-    for name in params.ablation.configs:
-        result = _fit(params, data.trajectories, data.y, ablated(params.model, name), progress)
-        m = train.evaluate(result, data.trajectories, data.y)
-        rows.append({"ablation": name, **_rounded(m), "epochs": len(result.history),
-                     "train_seconds": round(result.seconds, 1), **_validation(result)})
-    rows.append({"ablation": "paper", **paper_row["model"], "epochs": paper_row["epochs"],
-                 "train_seconds": paper_row["train_seconds"], **paper_row["validation"]})
-    layers = []
-    for n_layers in params.ablation.layers:
+    a = params.ablation
+    runs = [*a.configs, *(f"layers_{n}" for n in a.layers)]
+    if run not in runs:
+        raise ValueError(f"unknown run {run!r}: expected one of {', '.join(runs)}")
+    if run.startswith("layers_"):
+        n_layers = int(run.removeprefix("layers_"))
+        row = {"run": run, "layers": n_layers}
         if n_layers == params.model.layers:
-            layers.append({"layers": n_layers, **paper_row["validation"],
-                           "test_f1": paper_row["model"]["f1"]})
-            continue
-        cfg = dataclasses.replace(params.model, layers=n_layers)
-        result = _fit(params, data.trajectories, data.y, cfg, progress)
-        layers.append({"layers": n_layers, **_validation(result),
-                       "test_f1": round(train.evaluate(result, data.trajectories, data.y)["f1"], 4)})
-    chosen = min(layers, key=lambda r: (r["val_loss"], r["layers"]))["layers"]
-    return {"case": params.ablation.case, "rows": rows, "layers": layers, "chosen_layers": chosen,
-            "configured_layers": params.model.layers}
+            return {**row, **paper_row["model"], "epochs": paper_row["epochs"],
+                    "train_seconds": paper_row["train_seconds"], **paper_row["validation"],
+                    "trained": "train stage"}
+        config, tc = dataclasses.replace(params.model, layers=n_layers), params.train
+    else:
+        row = {"run": run, "ablation": run}
+        config = ablated(params.model, run)
+        tc = dataclasses.replace(params.train, epochs=min(a.epochs, params.train.epochs))
+    data = trajlog.read_dataset(data_dir)
+    if len(data.y) != paper_row["n"]:
+        raise ValueError(f"{data_dir} has {len(data.y)} runs, the train stage's result "
+                         f"{paper_row['n']}: not the dataset it was trained on")
+    result = train.fit(data.trajectories, data.y, config, tc, progress=progress)
+    m = train.evaluate(result, data.trajectories, data.y)
+    return {**row, **_rounded(m), "epochs": len(result.history), "best_epoch": result.best_epoch,
+            "train_seconds": round(result.seconds, 1), **_validation(result),
+            "trained": "here", "history": result.history}
 
 
 # -- published data ------------------------------------------------------------------------------

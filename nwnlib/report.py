@@ -18,8 +18,8 @@ from typing import Any
 
 from .trajlog import write_text_atomic
 
-__all__ = ["ABLATION_NAMES", "METRICS", "PAPER_TABLE1", "PAPER_TABLE2", "readme_sync", "table1",
-           "table2", "to_csv", "to_markdown", "write_table"]
+__all__ = ["ABLATION_NAMES", "LAYERS_COLUMNS", "METRICS", "PAPER_TABLE1", "PAPER_TABLE2", "layers_table",
+           "readme_sync", "table1", "table2", "to_csv", "to_markdown", "write_table"]
 
 METRICS = ("accuracy", "precision", "recall", "f1")
 
@@ -73,12 +73,41 @@ def table1(results: Mapping[str, Mapping[str, Any]]) -> list[dict[str, Any]]:
     return rows
 
 
-def table2(ablation: Mapping[str, Any]) -> list[dict[str, Any]]:
-    """Table II rows from the ablation stage's result (paper row last, as in the paper)."""
-    rows = sorted(ablation["rows"], key=lambda r: r["ablation"] == "paper")
+def table2(runs: Sequence[Mapping[str, Any]], paper_row: Mapping[str, Any]) -> list[dict[str, Any]]:
+    """Table II rows: the ablation runs (``pipeline.ablation_run``) in the paper's order, then the
+    unablated model (``paper_row``, the train stage's result on the case), with the paper's numbers.
+
+    >>> m = {"accuracy": 0.5, "precision": 0.5, "recall": 0.5, "f1": 0.5, "roc_auc": 0.5, "n": 200}
+    >>> [r["ablation"] for r in table2([{"ablation": "raw", **m}, {"ablation": "onehot", **m}], {"model": m})]
+    ['onehot', 'raw', 'paper']
+    """
+    order = list(PAPER_TABLE2)
+    rows = sorted((r for r in runs if "ablation" in r), key=lambda r: order.index(r["ablation"]))
+    rows = [*rows, {"ablation": "paper", **paper_row["model"]}]
     return [{"ablation": r["ablation"], **{k: r[k] for k in (*METRICS, "roc_auc", "n")},
              **{f"paper_{k}": v for k, v in zip(METRICS, PAPER_TABLE2[r["ablation"]], strict=True)}}
             for r in rows]
+
+
+LAYERS_COLUMNS = ("layers", "val_loss", "val_f1", "val_accuracy", "epochs", "f1", "chosen")
+
+
+def layers_table(runs: Sequence[Mapping[str, Any]]) -> tuple[list[dict[str, Any]], int]:
+    """The choice of L: the ``layers_N`` runs by N, and the N of the least validation loss (the
+    fewer layers on a tie); the test F1 is shown, never used.
+
+    >>> rows, chosen = layers_table([{"layers": 2, "val_loss": 0.3, "val_f1": 0.9, "val_accuracy": 0.9,
+    ...                               "epochs": 9, "f1": 0.8}, {"layers": 1, "val_loss": 0.4,
+    ...                               "val_f1": 0.8, "val_accuracy": 0.8, "epochs": 7, "f1": 0.7}])
+    >>> chosen, [r["chosen"] for r in rows]
+    (2, ['', 'yes'])
+    """
+    rows = sorted((r for r in runs if "layers" in r), key=lambda r: r["layers"])
+    if not rows:
+        raise ValueError("no layers_N run to choose the number of layers from")
+    chosen = min(rows, key=lambda r: (r["val_loss"], r["layers"]))["layers"]
+    return [{**{k: r[k] for k in LAYERS_COLUMNS[:-1]}, "chosen": "yes" if r["layers"] == chosen else ""}
+            for r in rows], chosen
 
 
 def _cell(v: Any) -> str:

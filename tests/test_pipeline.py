@@ -77,9 +77,13 @@ def test_smoke_repro_writes_table1_with_seven_cases(smoke_repo):
 
 def test_smoke_repro_writes_every_declared_figure(smoke_repo):
     stages = yaml.safe_load((smoke_repo / "dvc.yaml").read_text())["stages"]
+    params = yaml.safe_load((smoke_repo / "params.yaml").read_text())
     declared = []
     for stage in stages.values():
-        items = list(CASES) if "foreach" in stage else [None]
+        items = [None]
+        if "foreach" in stage:   # "${section.key}" of params.yaml
+            section, key = stage["foreach"].strip("${}").split(".")
+            items = [str(v) for v in params[section][key]]
         body = stage.get("do", stage)
         for item in items:
             for key in ("outs", "metrics", "plots"):
@@ -89,7 +93,8 @@ def test_smoke_repro_writes_every_declared_figure(smoke_repo):
                         path = path.replace("${item}", item)
                     if path.startswith("figures/"):
                         declared.append(path)
-    assert len(declared) > 40
+    assert len(declared) > 60 and "figures/metrics/ablation_layers_1.json" in declared
+    assert "figures/table2.md" in declared and "figures/metrics/beyond.json" in declared
     for path in declared:
         f = smoke_repo / path
         assert f.is_file() and f.stat().st_size > 0, path
@@ -110,6 +115,30 @@ def test_smoke_published_stage(smoke_repo):
     if out["available"]:
         labels = {(r["dataset"], r["labels"]) for r in out["rows"]}
         assert len(labels) == 8 + 4
+
+
+def test_smoke_table2_and_the_choice_of_layers(smoke_repo):
+    params = yaml.safe_load((smoke_repo / "params.yaml").read_text())["ablation"]
+    rows = list(csv.DictReader((smoke_repo / "figures" / "table2.csv").open()))
+    assert [r["ablation"] for r in rows] == [*params["configs"], "paper"]
+    layers = list(csv.DictReader((smoke_repo / "figures" / "layers.csv").open()))
+    assert [int(r["layers"]) for r in layers] == sorted(params["layers"])
+    assert [r["chosen"] for r in layers].count("yes") == 1
+    summary = json.loads((smoke_repo / "figures" / "metrics" / "ablation.json").read_text())
+    best = min(layers, key=lambda r: (float(r["val_loss"]), int(r["layers"])))
+    assert summary["chosen_layers"] == int(best["layers"])
+    for name in params["configs"]:   # at most ablation.epochs (smoke: 2), each on the same split
+        run = json.loads((smoke_repo / "figures" / "metrics" / f"ablation_{name}.json").read_text())
+        assert run["trained"] == "here" and 1 <= run["epochs"] <= 2 and run["n"] == int(rows[-1]["n"])
+
+
+def test_smoke_beyond_stage(smoke_repo):
+    out = json.loads((smoke_repo / "figures" / "metrics" / "beyond.json").read_text())
+    assert list(out["localisation"]) == list(CASES)
+    assert list(out["conditioned"]["cases"]) == list(CASES)
+    assert len(out["conditioned"]["held_out"]) == 4
+    assert list(out["cross_environment"]["cases"]) == list(CASES)
+    assert out["cross_environment"]["environment"] == "office_floor"
 
 
 def test_nbval_over_the_notebooks_after_the_smoke_graph(smoke_repo):

@@ -65,10 +65,28 @@ def test_table1_rows_in_the_papers_case_order_with_every_column():
 
 
 def test_table2_puts_the_paper_row_last():
-    rows = [{"ablation": "paper", **_metrics(0.8)}, {"ablation": "raw", **_metrics(0.5)}]
-    out = report.table2({"rows": rows})
-    assert [r["ablation"] for r in out] == ["raw", "paper"]
-    assert out[0]["paper_f1"] == 0.511
+    runs = [{"ablation": "raw", **_metrics(0.5)}, {"layers": 1, **_metrics(0.7)},
+            {"ablation": "onehot", **_metrics(0.6)}]
+    out = report.table2(runs, {"model": _metrics(0.8)})
+    assert [r["ablation"] for r in out] == ["onehot", "raw", "paper"]   # layers runs left out
+    assert out[1]["paper_f1"] == 0.511 and out[2]["f1"] == 0.8
+    assert all(set(r) == set(report.TABLE2_COLUMNS) for r in out)
+
+
+def _layers(n: int, val_loss: float) -> dict:
+    return {"layers": n, "val_loss": val_loss, "val_f1": 0.5, "val_accuracy": 0.5, "epochs": 3,
+            "f1": 1.0 - val_loss}
+
+
+def test_layers_are_chosen_on_validation_loss_fewer_on_a_tie():
+    rows, chosen = report.layers_table([_layers(3, 0.2), _layers(1, 0.3), _layers(2, 0.2)])
+    assert chosen == 2 and [r["layers"] for r in rows] == [1, 2, 3]
+    assert [r["chosen"] for r in rows] == ["", "yes", ""]
+    # the test F1 never decides: a better test F1 on more validation loss loses
+    rows, chosen = report.layers_table([{**_layers(1, 0.31), "f1": 0.99}, _layers(2, 0.3)])
+    assert chosen == 2
+    with pytest.raises(ValueError, match="no layers_N run"):
+        report.layers_table([{"ablation": "raw", **_metrics(0.5)}])
 
 
 def test_markdown_and_csv_of_undefined_values():
