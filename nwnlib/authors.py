@@ -16,7 +16,16 @@ from pathlib import Path
 
 from . import trajlog
 
-__all__ = ["PRESETS", "Segment", "build", "parse_segments", "preset"]
+__all__ = ["MISSIONS", "PRESETS", "Segment", "build", "parse_segments", "preset"]
+
+# The normal missions of the published ShoppingMall files (DatasetK: K), recovered from the authors'
+# nets (../shared/data/authors/NOTES.md "Missions behind the files"); the others' are not known.
+MISSIONS = {
+    "1": "F(y8 & F(y7 & F y5)) & G(!y10 & !y9 & !y6)",
+    "2": "F(y3 & F(y2 & F(y6 & F(y5 & F y1)))) & G(!y10 & !y9 & !y8 & !y7) & G(y1 -> y5)",
+    "3": "F(y8 & y7 & y9 & y10)",
+    "6": "F(y5 | y6) & G !(y5 & y6) & G(!y7 & !y8 & !y9 & !y10)",
+}
 
 Segment = tuple[int, int, int, str]  # start, end (exclusive), label, name
 

@@ -92,6 +92,17 @@ class PublishedParams:
     datasets: tuple[str, ...] = ("1", "2", "3", "4", "5", "6", "7_1", "7_2")
     relabel: tuple[str, ...] = ("1", "2", "3", "6")  # the files whose normal mission is known
 
+    def __post_init__(self) -> None:
+        from .authors import MISSIONS
+
+        for k in self.relabel:
+            if k not in MISSIONS:
+                raise ValueError(f"relabel: no known normal mission for Dataset{k} "
+                                 f"(known: {', '.join(MISSIONS)})")
+            if k not in self.datasets:
+                raise ValueError(f"relabel: Dataset{k} is not in datasets "
+                                 f"({', '.join(self.datasets)})")
+
 
 @dataclass(frozen=True)
 class BeyondParams:

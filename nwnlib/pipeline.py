@@ -35,16 +35,6 @@ __all__ = ["PROFILES", "ablation_run", "generate_case", "load", "load_tables", "
 
 PROFILES = ("nominal", "slow", "fast")  # the duration tables of the lowlevel stage
 
-# The normal missions of the published ShoppingMall files, recovered from the authors' nets
-# (../shared/data/authors/NOTES.md); the others' missions are not known.
-PUBLISHED_MISSIONS = {
-    "1": "F(y8 & F(y7 & F y5)) & G(!y10 & !y9 & !y6)",
-    "2": "F(y3 & F(y2 & F(y6 & F(y5 & F y1)))) & G(!y10 & !y9 & !y8 & !y7) & G(y1 -> y5)",
-    "3": "F(y8 & y7 & y9 & y10)",
-    "6": "F(y5 | y6) & G !(y5 & y6) & G(!y7 & !y8 & !y9 & !y10)",
-}
-
-
 def load(path: str | Path = "params.yaml", scale: str | None = None) -> Params:
     """``params.yaml`` checked (``scale``, when given, overrides its ``scale``), with the smoke
     sizes applied when the scale is ``smoke``.
@@ -247,9 +237,9 @@ def published_labels(k: str, trajectories, segments, relabel: bool) -> list[int]
     from .nwn import SystemNet
     from .replay import replay_one
 
-    net = SystemNet(load_env("shopping_mall"), PUBLISHED_MISSIONS[k], semantics="renew",
+    net = SystemNet(load_env("shopping_mall"), authors.MISSIONS[k], semantics="renew",
                     guided=False)
-    dfa = ltl.to_dfa(PUBLISHED_MISSIONS[k])
+    dfa = ltl.to_dfa(authors.MISSIONS[k])
     out = []
     for i, t in enumerate(trajectories):
         timing = any(a <= i < b and ("slow" in name or "fast" in name) for a, b, _, name in segments)
@@ -295,9 +285,6 @@ def published(params: Params, root: str | Path = ".", progress: bool = False) ->
         for labels in ("readme", "replay"):
             if labels == "replay" and k not in params.published.relabel:
                 continue
-            if labels == "replay" and k not in PUBLISHED_MISSIONS:
-                raise ValueError(f"published.relabel: no known normal mission for Dataset{k} "
-                                 f"(known: {', '.join(PUBLISHED_MISSIONS)})")
             relabel = labels == "replay"
             y = published_labels(k, trajs, segs, relabel)
             y_test = published_labels(k, tests, test_segs, relabel)
@@ -326,13 +313,13 @@ def replay_published(params: Params, root: str | Path = ".") -> list[dict[str, A
     env = load_env("shopping_mall")
     out = []
     for k in params.published.datasets:
-        if k not in PUBLISHED_MISSIONS:
+        if k not in authors.MISSIONS:
             continue
         for kind in ("Dataset", "Testset"):
             name = f"{kind}{k}_noisy"
             trajs, segs = _limited(trajlog.read(data / f"{name}.txt"),
                                    authors.preset(f"ShoppingMall/{name}"), params.published_limit)
-            results = replay(env, PUBLISHED_MISSIONS[k], trajs, semantics="renew")
+            results = replay(env, authors.MISSIONS[k], trajs, semantics="renew")
             for a, b, label, seg in segs:
                 out.append({"file": name, "segment": seg, "label": label, "runs": b - a,
                             "accepted": sum(r.accepted for r in results[a:b])})

@@ -1,10 +1,12 @@
 """Beyond the paper (issue 8): localisation by the monitor (hand-built trajectories with a known
 violating step and robot, and the generator's independent record), gradient x input
 attributions, the mission-conditioned model's formula tokens and forward pass, the exact
-monitor as a detector on every mission case, ``nwn detect --explain``, the second environment."""
+monitor as a detector on every mission case, ``nwn detect --explain``, the second environment,
+the per-robot timing statistic of the low-level case."""
 
 from __future__ import annotations
 
+import math
 import random
 
 import numpy as np
@@ -18,7 +20,7 @@ from nwnlib import ltl
 from nwnlib import train as tr
 from nwnlib.attribution import explain, token_attributions
 from nwnlib.baselines import monitor_predict
-from nwnlib.beyond import HELD_OUT
+from nwnlib.beyond import HELD_OUT, timing_statistic
 from nwnlib.cases import CASES
 from nwnlib.cli import main
 from nwnlib.encoding import Vocabulary, encode
@@ -298,3 +300,40 @@ def test_office_floor_is_another_topology_with_the_malls_labels():
     for case in CASES:  # every case's missions can be completed there
         d = generate(case, 10, seed=0, env=office)
         assert d.meta["environment"] == "office_floor" and len(d.trajectories) == 10
+
+
+# -- 5. the low-level case's timing signal per robot ----------------------------------------------
+def test_timing_statistic_by_hand():
+    mean = {(9, 6): math.log(5.0), (6, 3): math.log(4.0)}
+    # r1 twice at 2x its moves' nominal; r2 nominal; r3's move is unknown (left out)
+    t = loads("r1(10):p9(y4),p6(y3)-r2(5):p9(y4),p6(y3)-r3(7):p9(y4),p8(y8)\n"
+              "r1(8):p6(y3),p3(y1)\n")[0]
+    assert timing_statistic(t, mean, 0.2) == pytest.approx(math.log(2) * math.sqrt(2) / 0.2)
+    fast = loads("r2(2.5):p9(y4),p6(y3)\n")[0]            # |z| of a fast robot too
+    assert timing_statistic(fast, mean, 0.5) == pytest.approx(math.log(2) / 0.5)
+    assert timing_statistic(loads("r3(7):p9(y4),p8(y8)\n")[0], mean, 0.2) == 0.0
+
+
+def test_robot_timing_on_a_generated_low_level_dataset(tmp_path):
+    from nwnlib import pipeline, trajlog
+    from nwnlib.beyond import robot_timing
+
+    params = pipeline.load(scale="smoke")
+    d = generate("low_level", 200, seed=5)
+    trajlog.write_dataset(tmp_path / "ll", d.trajectories, d.labels, d.meta)
+    y = [int(r["label"]) for r in d.labels]
+    result = tr.fit(d.trajectories, y, TINY, tr.TrainConfig(epochs=1, threads=1))
+    tr.save_checkpoint(tmp_path / "m.pt", result, None, {"test_indices": list(result.split.test)})
+    out = robot_timing(params, tmp_path / "ll", tmp_path / "m.pt")
+    assert out["model"] == pipeline._rounded(tr.evaluate(result, d.trajectories, y))
+    by = out["by_variant"]
+    assert sum(r["n"] for r in by.values()) == out["timing_statistic"]["n"] == len(result.split.test)
+    # nominal durations x N(1, 0.1) noise: a robot 1.6x slow or 0.6x fast throughout stands out,
+    # crowding leaves the durations alone
+    assert by["slow"]["timing_flagged"] >= 0.75 and by["fast"]["timing_flagged"] >= 0.75
+    assert by["normal"]["timing_flagged"] <= 0.25
+    assert out["timing_statistic"]["roc_auc"] > 0.8
+    other = tr.split(d.trajectories, y, seed=1)
+    tr.save_checkpoint(tmp_path / "o.pt", result, None, {"test_indices": list(other.test)})
+    with pytest.raises(ValueError, match="split differs"):
+        robot_timing(params, tmp_path / "ll", tmp_path / "o.pt")

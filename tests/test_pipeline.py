@@ -183,3 +183,31 @@ def test_dvc_lock_matches_the_committed_pipeline():
                          capture_output=True, text=True)
     assert run.returncode == 0, run.stderr
     assert committed_changes(json.loads(run.stdout)) == []
+
+
+def test_ablation_run_trains_at_most_ablation_epochs_and_reuses_the_configured_layers(tmp_path):
+    import dataclasses
+
+    from nwnlib import pipeline
+    from nwnlib.generate import generate
+    from nwnlib.trajlog import write_dataset
+
+    params = pipeline.load(ROOT / "params.yaml", "smoke")
+    small = dataclasses.replace(params.model, d_model=32, heads=4, ff=64, head_hidden=16)
+    params = dataclasses.replace(params, model=small,
+                                 ablation=dataclasses.replace(params.ablation, epochs=1))
+    d = generate("simultaneity", 40, seed=2)
+    write_dataset(tmp_path / "sim", d.trajectories, d.labels, d.meta)
+    paper_row = {"n": 40, "model": {"accuracy": 0.5, "f1": 0.5}, "epochs": 2, "train_seconds": 1.0,
+                 "validation": {"val_loss": 0.69, "val_f1": 0.5, "val_accuracy": 0.5}}
+    row = pipeline.ablation_run(params, tmp_path / "sim", "mean_pool", paper_row)
+    assert (row["ablation"], row["trained"], row["epochs"], row["n"]) == ("mean_pool", "here", 1, 4)
+    same = pipeline.ablation_run(params, tmp_path / "sim", f"layers_{small.layers}", paper_row)
+    assert same["trained"] == "train stage" and same["val_loss"] == 0.69 and same["epochs"] == 2
+    other = 1 if small.layers != 1 else 2
+    assert f"layers_{other}" in [f"layers_{n}" for n in params.ablation.layers]
+    fewer = pipeline.ablation_run(params, tmp_path / "sim", f"layers_{other}", paper_row)
+    assert fewer["trained"] == "here" and fewer["layers"] == other
+    assert 1 <= fewer["epochs"] <= params.train.epochs            # train's epochs, not ablation's
+    with pytest.raises(ValueError, match="has 40 runs, the train stage's result 41"):
+        pipeline.ablation_run(params, tmp_path / "sim", "raw", {**paper_row, "n": 41})

@@ -120,6 +120,8 @@ def test_params_yaml_loads_and_smoke_shrinks_every_size():
     assert s.lowlevel.repeats == p.smoke.repeats < p.lowlevel.repeats
     assert s.published_limit == p.smoke.published_limit and p.published_limit is None
     assert s.beyond.held_out_n == s.beyond.cross_n == p.smoke.n < p.beyond.cross_n
+    assert s.ablation.epochs == min(p.smoke.epochs, p.ablation.epochs)
+    assert p.ablation.epochs <= p.train.epochs
     assert list(p.cases.names) == list(CASES)
 
 
@@ -140,6 +142,9 @@ def test_pipeline_load_names_a_bad_scale(tmp_path):
     ("cases", {"n": 7}, "even number"),
     ("ablation", {"configs": ["mean"]}, "unknown ablation 'mean'"),
     ("ablation", {"layers": [0]}, "positive"),
+    ("ablation", {"epochs": 0}, "at least 1"),
+    ("published", {"relabel": ["4"]}, "no known normal mission for Dataset4"),
+    ("published", {"datasets": ["1", "2"], "relabel": ["1", "3"]}, "Dataset3 is not in datasets"),
     ("smoke", {"epoch": 1}, "unknown key"),
     ("beyond", {"cross_n": 7}, "even number"),
 ])
