@@ -82,8 +82,8 @@ beyond:                # notebook 07: the experiments beyond the paper
   conditioned_epochs: 12  # at most, for the one model over all seven cases (11,200 training runs)
 smoke:                 # what `scale: smoke` shrinks: the whole graph in a few minutes
   n: 40
-  epochs: 2
+  epochs: 1
   threads: 1
   repeats: 2
   planner_iterations: 300
-  published_limit: 200
+  published_limit: 100

@@ -3,7 +3,7 @@ a copy of the working tree, its outputs, nbval over the notebooks in that copy (
 pipeline's build/ exists), and ``dvc status`` of the repository itself.
 
 The smoke graph is the whole graph of ``dvc.yaml`` with ``scale: smoke``: every stage and every
-notebook runs, with few trajectories, 2 epochs and 2 simulator samples per move.
+notebook runs, with few trajectories, 1 epoch and 2 simulator samples per move.
 """
 
 from __future__ import annotations
@@ -118,7 +118,8 @@ def test_smoke_published_stage(smoke_repo):
 
 
 def test_smoke_table2_and_the_choice_of_layers(smoke_repo):
-    params = yaml.safe_load((smoke_repo / "params.yaml").read_text())["ablation"]
+    all_params = yaml.safe_load((smoke_repo / "params.yaml").read_text())
+    params, cap = all_params["ablation"], min(all_params["smoke"]["epochs"], all_params["ablation"]["epochs"])
     rows = list(csv.DictReader((smoke_repo / "figures" / "table2.csv").open()))
     assert [r["ablation"] for r in rows] == [*params["configs"], "paper"]
     layers = list(csv.DictReader((smoke_repo / "figures" / "layers.csv").open()))
@@ -127,9 +128,9 @@ def test_smoke_table2_and_the_choice_of_layers(smoke_repo):
     summary = json.loads((smoke_repo / "figures" / "metrics" / "ablation.json").read_text())
     best = min(layers, key=lambda r: (float(r["val_loss"]), int(r["layers"])))
     assert summary["chosen_layers"] == int(best["layers"])
-    for name in params["configs"]:   # at most ablation.epochs (smoke: 2), each on the same split
+    for name in params["configs"]:   # at most ablation.epochs (shrunk by smoke), on the same split
         run = json.loads((smoke_repo / "figures" / "metrics" / f"ablation_{name}.json").read_text())
-        assert run["trained"] == "here" and 1 <= run["epochs"] <= 2 and run["n"] == int(rows[-1]["n"])
+        assert run["trained"] == "here" and 1 <= run["epochs"] <= cap and run["n"] == int(rows[-1]["n"])
 
 
 def test_smoke_beyond_stage(smoke_repo):
