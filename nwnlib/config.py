@@ -82,6 +82,15 @@ class AblationParams:
         if self.epochs < 1:
             raise ValueError(f"epochs must be at least 1, got {self.epochs}")
 
+    @property
+    def runs(self) -> tuple[str, ...]:
+        """The runs of the ablation stages: each config, then ``layers_N`` for each N.
+
+        >>> AblationParams(configs=("raw",), layers=(1, 2)).runs
+        ('raw', 'layers_1', 'layers_2')
+        """
+        return (*self.configs, *(f"layers_{n}" for n in self.layers))
+
 
 @dataclass(frozen=True)
 class PublishedParams:

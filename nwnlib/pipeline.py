@@ -196,9 +196,8 @@ def ablation_run(params: Params, data_dir: str | Path, run: str, paper_row: dict
     from .detector_params import ablated
 
     a = params.ablation
-    runs = [*a.configs, *(f"layers_{n}" for n in a.layers)]
-    if run not in runs:
-        raise ValueError(f"unknown run {run!r}: expected one of {', '.join(runs)}")
+    if run not in a.runs:
+        raise ValueError(f"unknown run {run!r}: expected one of {', '.join(a.runs)}")
     if run.startswith("layers_"):
         n_layers = int(run.removeprefix("layers_"))
         row = {"run": run, "layers": n_layers}
