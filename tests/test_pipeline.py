@@ -212,3 +212,16 @@ def test_ablation_run_trains_at_most_ablation_epochs_and_reuses_the_configured_l
     assert 1 <= fewer["epochs"] <= params.train.epochs            # train's epochs, not ablation's
     with pytest.raises(ValueError, match="has 40 runs, the train stage's result 41"):
         pipeline.ablation_run(params, tmp_path / "sim", "raw", {**paper_row, "n": 41})
+
+
+def test_report_stage_depends_on_every_ablation_run():
+    """dvc.yaml cannot derive deps from a foreach: the report stage lists the ablation runs' metrics
+    by hand, and they must be exactly the runs params.yaml asks for (else Table II reads stale
+    or missing files)."""
+    from nwnlib.config import load_params
+
+    runs = load_params(ROOT / "params.yaml").ablation.runs
+    deps = yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"]["report"]["deps"]
+    listed = [d.removeprefix("figures/metrics/ablation_").removesuffix(".json") for d in deps
+              if d.startswith("figures/metrics/ablation_")]
+    assert listed == list(runs)
