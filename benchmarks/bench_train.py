@@ -3,8 +3,9 @@
 
 All timed parts run on ``--threads`` torch threads (default 2, ``torch.set_num_threads``).
 
-1. The limit: the fp32 matmul peak in this run (square ``torch.mm``, best of ``--peak-repeat``),
-   on ``--threads`` and on ``--probe-threads`` threads, and ``F.linear`` at the model's shapes.
+1. The limit: fp32 matmuls in this run, square ``torch.mm`` and ``F.linear`` at the model's shapes
+   (best of ``--peak-repeat``), on ``--threads`` and on ``--probe-threads`` threads; the fastest on
+   ``--threads`` is the peak every floor below uses.
 2. One epoch of ``nwnlib.train.fit``'s training loop, re-implemented the way ``fit`` does it
    (same split, vocabulary, seeded ``_batches`` length buckets of ``TrainConfig().batch_size``,
    ``_encoded`` once before the loop, ``use_deterministic_algorithms``, Adam, BCE-with-logits),
@@ -15,7 +16,8 @@ All timed parts run on ``--threads`` torch threads (default 2, ``torch.set_num_t
    shows whether the cores are shared (OpenMP threads of two processes on two cores).
 3. ``train.fit`` to early stopping (``TrainConfig(threads=--threads)``, otherwise the default)
    per case: wall seconds, epochs, test metrics (goal <= 2 min per case).
-4. ``train.predict`` (batch 256) on the 2000 trajectories: trajectories/s against the rate of
+4. ``train.predict`` (its token-budget batches) on the 2000 trajectories, and fixed batches of
+   256 sorted by length (the earlier predict) as the baseline: trajectories/s against the rate of
    the FLOP floor (goal >= 50 % of it); the encoding share is timed apart.
 5. The authors' loop: batch size 1, one optimiser step per trajectory, same model and Adam,
    each trajectory encoded alone before timing; ``--bs1-steps`` steps extrapolated to the
@@ -182,11 +184,15 @@ def bench_peak(threads: int, probe: int, repeat: int, rows_model: int) -> float:
                                   (d, d, "attention out_proj")):
             x, w, bias = torch.randn(rows_model, k_in), torch.randn(k_out, k_in), torch.randn(k_out)
             t = time_best(lambda x=x, w=w, bias=bias: nn.functional.linear(x, w, bias), 4 * repeat)
+            g = 2 * rows_model * k_in * k_out / t / 1e9
+            if th == threads:   # the model's own shapes can beat the square matmuls on this machine
+                peak = max(peak, g)
             rows.append([f"F.linear {rows_model}x{k_in} -> {k_out} ({name})", str(th), f"{1e3 * t:.2f}",
-                         f"{2 * rows_model * k_in * k_out / t / 1e9:.1f}"])
+                         f"{g:.1f}"])
     torch.set_num_threads(threads)
     table(["matmul", "threads", "best ms", "GFLOP/s"], rows)
-    print(f"peak on {threads} threads (the limit used below): {peak:.1f} GFLOP/s. The F.linear rows are "
+    print(f"peak on {threads} threads (the limit used below: the fastest row on {threads} threads): "
+          f"{peak:.1f} GFLOP/s. The F.linear rows are "
           f"the token-wise matmuls of one training batch ({rows_model} rows = batch 64 x 40, about the mean "
           "padded length).")
     print(meter.line(threads))
@@ -367,33 +373,46 @@ def bench_fit(cache: dict, cases: list[str], threads: int, peak: float) -> None:
 # -- 4. inference ----------------------------------------------------------------------------
 def bench_predict(st: Setup, threads: int, peak: float, repeat: int) -> None:
     trajs, vocab, model = st.trajectories, st.vocab, st.model
-    print(f"## 4. train.predict, batch 256, all {len(trajs)} trajectories of {CASE} (the section-2 model, "
-          f"eval mode), {threads} threads")
+    print(f"## 4. train.predict (batches of at most 256 runs and {train.INFERENCE_TOKENS} padded "
+          f"tokens), all {len(trajs)} trajectories of {CASE} (the section-2 model, eval mode), "
+          f"{threads} threads")
     print()
     meter = Meter()
     torch.set_num_threads(threads)
     lengths = st.lengths
+    groups = train.inference_batches(lengths, model.config.heads)
     order = sorted(range(len(trajs)), key=lambda i: lengths[i])
-    groups = [order[k:k + 256] for k in range(0, len(order), 256)]
-    shapes = [(len(g), max(lengths[i] for i in g), sum(lengths[i] for i in g)) for g in groups]
-    f_real, f_pad = flops(model.config, model.width, shapes, training=False)
+    fixed = [order[k:k + 256] for k in range(0, len(order), 256)]   # the earlier predict's batches
+
+    def shapes(gs):
+        return [(len(g), max(lengths[i] for i in g), sum(lengths[i] for i in g)) for g in gs]
+
+    f_real, f_pad = flops(model.config, model.width, shapes(groups), training=False)
     floor_rate = len(trajs) / (f_real / peak / 1e9)
+
+    def fixed_predict() -> None:
+        with torch.inference_mode():
+            for g in fixed:
+                for part in train.micro_batches(g, lengths, model.config.heads):
+                    torch.sigmoid(model(encode([trajs[i] for i in part], vocab)))
+
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        t_pred = time_best(lambda: train.predict(model, trajs, vocab, batch_size=256), repeat)
+        t_pred = time_best(lambda: train.predict(model, trajs, vocab), repeat)
+        t_fixed = time_best(fixed_predict, repeat)
         t_enc = time_best(lambda: [encode([trajs[i] for i in g], vocab) for g in groups], repeat)
         vocab.unknown.clear()
     batches = [encode([trajs[i] for i in g], vocab) for g in groups]
 
     def model_only() -> None:
-        with torch.no_grad():
+        with torch.inference_mode():
             for b in batches:
                 torch.sigmoid(model(b))
 
     model.eval()
     t_model = time_best(model_only, repeat)
     per_batch = []
-    with torch.no_grad():
+    with torch.inference_mode():
         for b in batches:
             t0 = time.perf_counter()
             model(b)
@@ -406,12 +425,19 @@ def bench_predict(st: Setup, threads: int, peak: float, repeat: int) -> None:
           [["train.predict (encode + model)", f"{t_pred:.3f}", f"{rate:,.0f}",
             f"{100 * rate / floor_rate:.0f} %", f"{f_real / t_pred / 1e9:.1f}"],
            ["  encode alone (same batches)", f"{t_enc:.3f}", f"{len(trajs) / t_enc:,.0f}", "-", "-"],
-           ["  model alone (pre-encoded, no_grad)", f"{t_model:.3f}", f"{len(trajs) / t_model:,.0f}",
-            f"{100 * len(trajs) / t_model / floor_rate:.0f} %", f"{f_real / t_model / 1e9:.1f}"]])
+           ["  model alone (pre-encoded, inference mode)", f"{t_model:.3f}", f"{len(trajs) / t_model:,.0f}",
+            f"{100 * len(trajs) / t_model / floor_rate:.0f} %", f"{f_real / t_model / 1e9:.1f}"],
+           ["baseline: fixed batches of 256 sorted by length (encode + model)", f"{t_fixed:.3f}",
+            f"{len(trajs) / t_fixed:,.0f}", f"{100 * len(trajs) / t_fixed / floor_rate:.0f} %",
+            f"{f_real / t_fixed / 1e9:.1f}"]])
     print(f"goal >= 50 % of the floor rate: {'met' if rate >= floor_rate / 2 else 'NOT met'} "
-          f"({100 * rate / floor_rate:.0f} %); the encoding is {100 * t_enc / t_pred:.0f} % of predict"
+          f"({100 * rate / floor_rate:.0f} %); {t_fixed / t_pred:.2f}x the fixed batches of 256 "
+          f"(widest {max(len(g) for g in fixed)} x {max(lengths)} padded tokens); the encoding is "
+          f"{100 * t_enc / t_pred:.0f} % of predict"
           + (f"; {len(caught)} warning(s) about unknown ids" if caught else ""))
-    print("model seconds per batch (B x L): " + ", ".join(f"{s} {t:.3f}" for t, s in per_batch))
+    slowest = sorted(per_batch, reverse=True)[:5]
+    print(f"model seconds per batch: {len(per_batch)} batches, the slowest (B x L): "
+          + ", ".join(f"{s} {t:.3f}" for t, s in slowest))
     print(meter.line(threads))
     print()
 

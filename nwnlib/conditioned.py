@@ -193,17 +193,17 @@ def _lengths(trajectories, missions) -> list[int]:
 
 
 def predict(model: ConditionedDetector, trajectories: Sequence[Trajectory],
-            missions: Sequence[str], vocab: Vocabulary, batch_size: int = 256) -> np.ndarray:
-    """Probability of *spurious* of each trajectory under its mission."""
+            missions: Sequence[str], vocab: Vocabulary, batch_size: int = 256,
+            tokens: int = train.INFERENCE_TOKENS) -> np.ndarray:
+    """Probability of *spurious* of each trajectory under its mission (batches as
+    ``train.predict``'s, the mission's tokens counted)."""
     model.eval()
     lengths = _lengths(trajectories, missions)
-    order = sorted(range(len(trajectories)), key=lambda i: lengths[i])
     out = np.zeros(len(trajectories))
-    with torch.no_grad():
-        for k in range(0, len(order), batch_size):
-            for g in train.micro_batches(order[k:k + batch_size], lengths, model.config.heads):
-                mb = _mission_batch(trajectories, missions, g, vocab, model.missions)
-                out[g] = torch.sigmoid(model(mb)).numpy()
+    with torch.inference_mode():
+        for g in train.inference_batches(lengths, model.config.heads, batch_size, tokens):
+            mb = _mission_batch(trajectories, missions, g, vocab, model.missions)
+            out[g] = torch.sigmoid(model(mb)).numpy()
     return out
 
 

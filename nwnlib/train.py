@@ -37,7 +37,7 @@ from .model import Detector
 from .trajlog import Trajectory
 
 __all__ = ["Split", "TrainConfig", "TrainResult", "canonical_hash", "evaluate", "fit",
-           "load_checkpoint", "metrics", "predict", "save_checkpoint", "split"]
+           "inference_batches", "load_checkpoint", "metrics", "predict", "save_checkpoint", "split"]
 
 
 @dataclass(frozen=True)
@@ -141,6 +141,39 @@ def micro_batches(group: Sequence[int], lengths: Sequence[int], heads: int,
     for i in sorted(group, key=lambda j: (lengths[j], j)):
         longest = max(lengths[i], 1)
         if cur and (len(cur) + 1) * heads * longest * longest > budget:
+            parts.append(cur)
+            cur = []
+        cur.append(i)
+    if cur:
+        parts.append(cur)
+    return parts
+
+
+# Padded tokens one inference batch may hold: about the rows of a training batch (64 runs x
+# 40 tokens), where the token-wise matmuls run near the machine's peak. Fixed batches of 256
+# sorted by length put the long tail into one wide batch (208 x 184 tokens on forbidden_zone,
+# over half of the time); a token budget keeps every batch near this size (benchmarks/bench_train.py).
+INFERENCE_TOKENS = 2048
+
+
+def inference_batches(lengths: Sequence[int], heads: int, max_batch: int = 256,
+                      tokens: int = INFERENCE_TOKENS, budget: int = ATTENTION_BUDGET
+                      ) -> list[list[int]]:
+    """All indices of ``lengths`` sorted by (length, index), cut where a batch would exceed
+    ``max_batch`` runs, ``B * L_max <= tokens`` padded tokens or ``B * heads * L_max^2 <= budget``
+    attention scores (a run longer than ``tokens`` gets a batch of its own).
+
+    >>> inference_batches([10, 400, 20, 20, 5], heads=4, max_batch=3, tokens=40)
+    [[4, 0], [2, 3], [1]]
+    """
+    if max_batch < 1 or tokens < 1:
+        raise ValueError(f"inference_batches: max_batch and tokens must be >= 1, "
+                         f"got {max_batch!r}, {tokens!r}")
+    parts: list[list[int]] = []
+    cur: list[int] = []
+    for i in sorted(range(len(lengths)), key=lambda j: (lengths[j], j)):
+        longest, b = max(lengths[i], 1), len(cur) + 1
+        if cur and (b > max_batch or b * longest > tokens or b * heads * longest * longest > budget):
             parts.append(cur)
             cur = []
         cur.append(i)
@@ -261,16 +294,16 @@ def best_threshold(y: np.ndarray, p: np.ndarray) -> float:
 
 
 def predict(model: Detector, trajectories: Sequence[Trajectory], vocab: Vocabulary,
-            batch_size: int = 256) -> np.ndarray:
-    """Probability of *spurious* for each trajectory, in order."""
+            batch_size: int = 256, tokens: int = INFERENCE_TOKENS) -> np.ndarray:
+    """Probability of *spurious* for each trajectory, in order (batches of
+    :func:`inference_batches`: sorted by length, at most ``batch_size`` runs and ``tokens``
+    padded tokens each)."""
     model.eval()
     lengths = [sum(len(s) for s in t) for t in trajectories]
-    order = sorted(range(len(trajectories)), key=lambda i: lengths[i])
     out = np.zeros(len(trajectories))
-    with torch.no_grad():
-        for k in range(0, len(order), batch_size):
-            for g in micro_batches(order[k:k + batch_size], lengths, model.config.heads):
-                out[g] = torch.sigmoid(model(encode([trajectories[i] for i in g], vocab))).numpy()
+    with torch.inference_mode():
+        for g in inference_batches(lengths, model.config.heads, batch_size, tokens):
+            out[g] = torch.sigmoid(model(encode([trajectories[i] for i in g], vocab))).numpy()
     vocab.warn_unknown()
     return out
 

@@ -506,6 +506,36 @@ def test_predict_keeps_the_input_order(trained, fz):
     assert np.allclose(p, one, atol=1e-6)
 
 
+
+@pytest.mark.parametrize("tokens", [1, 60, 2048])
+def test_predict_under_any_token_budget_equals_each_run_alone(trained, fz, tokens):
+    t = fz[0][:40]
+    one = [tr.predict(trained.model, [x], trained.vocab)[0] for x in t]
+    assert np.allclose(tr.predict(trained.model, t, trained.vocab, tokens=tokens), one, atol=1e-6)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_inference_batches_cover_every_run_once_within_the_budgets(seed):
+    rng = random.Random(seed)
+    lengths = [rng.choice([1, 3, 10, 40, 200, 1000]) for _ in range(300)]
+    heads, max_batch, tokens, budget = rng.choice([1, 4, 128]), rng.choice([1, 7, 256]), 512, 1 << 16
+    parts = tr.inference_batches(lengths, heads, max_batch, tokens, budget)
+    assert sorted(i for g in parts for i in g) == list(range(len(lengths)))
+    flat = [i for g in parts for i in g]
+    assert flat == sorted(range(len(lengths)), key=lambda i: (lengths[i], i))   # by length
+    for g in parts:
+        b, longest = len(g), max(lengths[i] for i in g)
+        if b > 1:   # a run alone may exceed a budget; a batch never does
+            assert b <= max_batch and b * longest <= tokens and b * heads * longest ** 2 <= budget
+    for g, nxt in zip(parts, parts[1:], strict=False):   # greedy: the next run breaks a budget
+        b, longest = len(g) + 1, lengths[nxt[0]]
+        assert b > max_batch or b * longest > tokens or b * heads * longest ** 2 > budget
+
+
+def test_inference_batches_bad_sizes():
+    with pytest.raises(ValueError, match="max_batch and tokens must be >= 1, got 0, 5"):
+        tr.inference_batches([3, 4], heads=4, max_batch=0, tokens=5)
+
 # -- 4. checkpoints ---------------------------------------------------------------------------
 def test_checkpoint_round_trip(tmp_path, trained, fz):
     path = tmp_path / "m.pt"
