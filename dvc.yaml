@@ -261,9 +261,10 @@ stages:
       papermill -k python3 --cwd notebooks --no-progress-bar
       notebooks/07_go_beyond.ipynb build/notebooks/07_go_beyond.ipynb
       -p scale ${scale} -p datasets_dir ../build/datasets -p models_dir ../build/models
-      -p figures_dir ../figures
+      -p tables_dir ../build/lowlevel -p figures_dir ../figures
     deps:
       - notebooks/07_go_beyond.ipynb
+      - build/lowlevel
       - build/datasets/forbidden_zone
       - build/datasets/sequentiality
       - build/datasets/mutual_exclusion
@@ -286,6 +287,8 @@ stages:
       - figures/metrics/train_recurrency.json
       - figures/metrics/train_low_level.json
       - nwnlib/beyond.py
+      - nwnlib/oracle.py
+      - nwnlib/durations.py
       - nwnlib/conditioned.py
       - nwnlib/attribution.py
       - nwnlib/localise.py

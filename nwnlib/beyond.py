@@ -3,7 +3,8 @@
 against the generator's ground truth; one detector for all cases conditioned on the mission,
 tested on the cases and on missions held out of training (:data:`HELD_OUT`); the per-case
 detectors across environments (the mall and ``office_floor``); and, for the low-level case, how
-much of its timing signal a per-robot statistic recovers (:func:`robot_timing`) beside the model.
+much of its timing signal a per-robot statistic and the likelihood ratio of the generator's own
+tables (:mod:`nwnlib.oracle`) recover (:func:`robot_timing`) beside the model.
 
 Ground truth (``labels.csv`` of a generated dataset): ``violation_step``, the step at which a
 spurious run first left the normal mission's language (the monitor's trap step; -1 when only the
@@ -183,11 +184,16 @@ def timing_statistic(trajectory: trajlog.Trajectory, log_mean: dict[tuple[int, i
                default=0.0)
 
 
-def robot_timing(params: Params, data_dir: str | Path, model_path: str | Path) -> dict[str, Any]:
+def robot_timing(params: Params, data_dir: str | Path, model_path: str | Path,
+                 tables_dir: str | Path) -> dict[str, Any]:
     """On the low-level case: :func:`timing_statistic` (move means from the training split's
-    normal runs, threshold on validation) beside the train stage's model (``model_path``, its
+    normal runs, threshold on validation) and the likelihood-ratio reference of
+    :mod:`nwnlib.oracle` (the generator's duration tables in ``tables_dir`` and capacities; the
+    Bayes decision, no threshold fitted) beside the train stage's model (``model_path``, its
     threshold), per anomaly variant, on that model's test split."""
     from . import train
+    from .oracle import LikelihoodRatio, capacities
+    from .pipeline import load_tables
 
     data = trajlog.read_dataset(data_dir)
     y = data.y
@@ -211,13 +217,25 @@ def robot_timing(params: Params, data_dir: str | Path, model_path: str | Path) -
     p_test = np.array([score[i] / top for i in s.test])
     y_test = [y[i] for i in s.test]
     model_p = train.predict(model, [data.trajectories[i] for i in s.test], vocab)
+    ll = params.generator.low_level
+    if ll.anomalous_robots != 1:
+        raise ValueError(f"generator.low_level.anomalous_robots: the likelihood-ratio reference "
+                         f"models one anomalous robot, got {ll.anomalous_robots}")
+    env = load_env(data.meta["environment"])
+    tables = load_tables(tables_dir)
+    oracle = LikelihoodRatio(tables["nominal"], {k: tables[k] for k in ("slow", "fast")},
+                             {int(r[1:]): env.place_id(q) for r, q in data.meta["team_start"].items()},
+                             capacities(env, ll.nominal_capacity, ll.start_capacity), ll.variants)
+    lr = oracle.scores([data.trajectories[i] for i in s.test])
     variant = data.labels.set_index("index")["variant"]
     rows = {}
     for v in sorted(set(variant[i] for i in s.test)):
         m = np.array([variant[i] == v for i in s.test])
         rows[v] = {"n": int(m.sum()),
                    "model_flagged": round(float((model_p[m] >= model_threshold).mean()), 4),
-                   "timing_flagged": round(float((p_test[m] >= threshold).mean()), 4)}
+                   "timing_flagged": round(float((p_test[m] >= threshold).mean()), 4),
+                   "likelihood_ratio_flagged": round(float((lr[m] >= 0).mean()), 4)}
     return {"case": data.meta["case"], "log_sd_per_move": round(log_sd, 4),
             "timing_statistic": _rounded(train.metrics(y_test, p_test, threshold)),
+            "likelihood_ratio": _rounded(train.metrics(y_test, lr, 0.0)),
             "model": _rounded(train.metrics(y_test, model_p, model_threshold)), "by_variant": rows}

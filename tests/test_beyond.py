@@ -315,16 +315,19 @@ def test_timing_statistic_by_hand():
 
 
 def test_robot_timing_on_a_generated_low_level_dataset(tmp_path):
-    from nwnlib import pipeline, trajlog
+    from nwnlib import durations, pipeline, trajlog
     from nwnlib.beyond import robot_timing
 
     params = pipeline.load(scale="smoke")
     d = generate("low_level", 200, seed=5)
     trajlog.write_dataset(tmp_path / "ll", d.trajectories, d.labels, d.meta)
+    (tmp_path / "tables").mkdir()
+    for name, t in _tables(load_env("shopping_mall")).items():   # the reference needs tables
+        durations.save(t, tmp_path / "tables" / f"{name}.json")
     y = [int(r["label"]) for r in d.labels]
     result = tr.fit(d.trajectories, y, TINY, tr.TrainConfig(epochs=1, threads=1))
     tr.save_checkpoint(tmp_path / "m.pt", result, None, {"test_indices": list(result.split.test)})
-    out = robot_timing(params, tmp_path / "ll", tmp_path / "m.pt")
+    out = robot_timing(params, tmp_path / "ll", tmp_path / "m.pt", tmp_path / "tables")
     assert out["model"] == pipeline._rounded(tr.evaluate(result, d.trajectories, y))
     by = out["by_variant"]
     assert sum(r["n"] for r in by.values()) == out["timing_statistic"]["n"] == len(result.split.test)
@@ -336,4 +339,99 @@ def test_robot_timing_on_a_generated_low_level_dataset(tmp_path):
     other = tr.split(d.trajectories, y, seed=1)
     tr.save_checkpoint(tmp_path / "o.pt", result, None, {"test_indices": list(other.test)})
     with pytest.raises(ValueError, match="split differs"):
-        robot_timing(params, tmp_path / "ll", tmp_path / "o.pt")
+        robot_timing(params, tmp_path / "ll", tmp_path / "o.pt", tmp_path / "tables")
+
+
+# -- the likelihood-ratio reference (nwnlib.oracle) ----------------------------------------------
+def _tables(env, spread=(0.85, 1.0, 1.15), slow=1.6, fast=0.6):
+    """Tables for every move of ``env``: nominal samples around its nominal seconds; the slow
+    and fast profiles scaled."""
+    from nwnlib.durations import DurationTable, MoveDurations
+
+    def table(f):
+        return DurationTable.from_moves(
+            MoveDurations.of(env.place_id(a), env.place_id(b), [s * f * k for k in spread])
+            for a, b, s in env.directed_moves())
+    return {"nominal": table(1.0), "slow": table(slow), "fast": table(fast)}
+
+
+def test_likelihood_ratio_by_hand_against_scipy():
+    from scipy.stats import norm
+
+    from nwnlib.durations import DurationTable, MoveDurations
+    from nwnlib.oracle import LikelihoodRatio
+
+    def table(xs):
+        return DurationTable.from_moves([MoveDurations.of(9, 6, xs), MoveDurations.of(6, 3, xs)])
+    nom, slow, fast = [4.0, 5.0, 6.0], [7.0, 8.0, 9.0], [2.5, 3.0, 3.5]
+    o = LikelihoodRatio(table(nom), {"slow": table(slow), "fast": table(fast)}, {1: 9, 2: 9},
+                        {9: 4, 6: 4, 3: 4}, ("slow", "fast", "slowdown", "crowding"))
+    # r1 moves twice (5 s, 8 s), r2 once (3 s)
+    t = loads("r1(5):p9(y4),p6(y3)-r2(3):p9(y4),p6(y3)\nr1(8):p6(y3),p3(y1)\n")[0]
+
+    def lr(x, xs):   # log N(log x; mean, sd of log samples) - the same under nominal
+        ls = np.log(xs)
+        return norm.logpdf(np.log(x), ls.mean(), ls.std()) - norm.logpdf(np.log(x), np.log(nom).mean(),
+                                                                           np.log(nom).std())
+    s = {"r1": [lr(5, slow), lr(8, slow)], "r2": [lr(3, slow)]}
+    f = {"r1": [lr(5, fast), lr(8, fast)], "r2": [lr(3, fast)]}
+    mix = (np.mean([np.exp(sum(s["r1"])), np.exp(sum(s["r2"]))])        # slow: r1 or r2
+           + np.mean([np.exp(sum(f["r1"])), np.exp(sum(f["r2"]))])      # fast
+           + np.exp(s["r1"][1])) / 4                                    # slowdown: r1 after 1 move
+    assert o.log_ratio(t) == pytest.approx(math.log(mix), rel=1e-9)
+    assert not o.crowded(t)
+    # a third robot entering p6 while r1 and r2 are there: 3 > capacity 2
+    tight = LikelihoodRatio(table(nom), {"slow": table(slow), "fast": table(fast)},
+                            {1: 9, 2: 9, 3: 9}, {9: 4, 6: 2, 3: 2}, ("slow",))
+    crowd = loads("r1(5):p9(y4),p6(y3)-r2(5):p9(y4),p6(y3)\nr3(5):p9(y4),p6(y3)\n")[0]
+    assert tight.crowded(crowd) and tight.log_ratio(crowd) == math.inf
+    assert not tight.crowded(crowd[:1])
+
+
+def test_likelihood_ratio_errors():
+    from nwnlib.oracle import LikelihoodRatio
+
+    tables = _tables(load_env("shopping_mall"))
+    with pytest.raises(ValueError, match=r"variants: expected some of .* got \['late'\]"):
+        LikelihoodRatio(tables["nominal"], tables, {}, {}, ("slow", "late"))
+    with pytest.raises(ValueError, match=r"need the tables \['fast'\]"):
+        LikelihoodRatio(tables["nominal"], {"slow": tables["slow"]}, {}, {}, ("slow", "fast"))
+    o = LikelihoodRatio(tables["nominal"], tables, {1: 9}, {}, ("slow",))
+    with pytest.raises(ValueError, match=r"move p9 -> p99 of robot r1 is not in the duration tables"):
+        o.log_ratio(loads("r1(5):p9(y4),p99(y3)\n")[0])
+
+
+def test_likelihood_ratio_on_a_generated_low_level_dataset(tmp_path):
+    """The generator's own capacities: every crowding run is crowded and no normal run is; with
+    its tables, the Bayes decision flags slow and fast robots and passes normal runs."""
+    from nwnlib import durations, pipeline, trajlog
+    from nwnlib.beyond import robot_timing
+    from nwnlib.oracle import LikelihoodRatio, capacities
+
+    env = load_env("shopping_mall")
+    tables = _tables(env)
+    params = pipeline.load(scale="smoke")
+    d = generate("low_level", 200, seed=3, params=params.generator, durations=tables["nominal"],
+                 profile_tables={"slow": tables["slow"], "fast": tables["fast"]})
+    ll = params.generator.low_level
+    o = LikelihoodRatio(tables["nominal"], tables,
+                        {int(r[1:]): env.place_id(q) for r, q in d.meta["team_start"].items()},
+                        capacities(env, ll.nominal_capacity, ll.start_capacity), ll.variants)
+    variant = [r["variant"] for r in d.labels]
+    crowded = [o.crowded(t) for t in d.trajectories]
+    assert crowded == [v == "crowding" for v in variant] and "crowding" in variant
+    s = o.scores(d.trajectories)
+    by = {v: np.mean([x >= 0 for x, w in zip(s, variant, strict=True) if w == v]) for v in set(variant)}
+    assert by["slow"] == 1.0 and by["fast"] == 1.0 and by["normal"] <= 0.05, by
+    # robot_timing reports it beside the statistic and the model
+    for name, t in tables.items():
+        (tmp_path / "tables").mkdir(exist_ok=True)
+        durations.save(t, tmp_path / "tables" / f"{name}.json")
+    trajlog.write_dataset(tmp_path / "ll", d.trajectories, d.labels, d.meta)
+    y = [int(r["label"]) for r in d.labels]
+    result = tr.fit(d.trajectories, y, TINY, tr.TrainConfig(epochs=1, threads=1))
+    tr.save_checkpoint(tmp_path / "m.pt", result, None, {"test_indices": list(result.split.test)})
+    out = robot_timing(params, tmp_path / "ll", tmp_path / "m.pt", tmp_path / "tables")
+    test = list(result.split.test)
+    assert out["likelihood_ratio"] == pipeline._rounded(tr.metrics([y[i] for i in test], s[test], 0.0))
+    assert all("likelihood_ratio_flagged" in r for r in out["by_variant"].values())

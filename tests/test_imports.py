@@ -22,14 +22,14 @@ def test_leaf_modules_import_nothing_of_the_project(module):
 
 
 @pytest.mark.parametrize("module", ["nwnlib.ltl", "nwnlib.petri", "nwnlib.nwn", "nwnlib.generate",
-                                    "nwnlib.replay", "nwnlib.config"])
+                                    "nwnlib.replay", "nwnlib.config", "nwnlib.oracle"])
 def test_formal_core_loads_no_simulator_or_learner(module):
     mods = loaded_after(module)
     assert not {"torch", "vmas", "ompl"} & {m.split(".")[0] for m in mods}
 
 
 @pytest.mark.parametrize("module", ["nwnlib.encoding", "nwnlib.model", "nwnlib.train",
-                                    "nwnlib.baselines", "nwnlib.authors"])
+                                    "nwnlib.baselines", "nwnlib.authors", "nwnlib.oracle"])
 def test_learner_reads_logs_not_nets(module):
     mods = loaded_after(module)
     assert not {"nwnlib.nwn", "nwnlib.petri", "nwnlib.generate"} & mods
