@@ -195,6 +195,10 @@ def robot_timing(params: Params, data_dir: str | Path, model_path: str | Path,
     from .oracle import LikelihoodRatio, capacities
     from .pipeline import load_tables
 
+    ll = params.generator.low_level
+    if ll.anomalous_robots != 1:
+        raise ValueError(f"generator.low_level.anomalous_robots: the likelihood-ratio reference "
+                         f"models one anomalous robot, got {ll.anomalous_robots}")
     data = trajlog.read_dataset(data_dir)
     y = data.y
     model, vocab, model_threshold, ck = train.load_checkpoint(model_path)
@@ -217,10 +221,6 @@ def robot_timing(params: Params, data_dir: str | Path, model_path: str | Path,
     p_test = np.array([score[i] / top for i in s.test])
     y_test = [y[i] for i in s.test]
     model_p = train.predict(model, [data.trajectories[i] for i in s.test], vocab)
-    ll = params.generator.low_level
-    if ll.anomalous_robots != 1:
-        raise ValueError(f"generator.low_level.anomalous_robots: the likelihood-ratio reference "
-                         f"models one anomalous robot, got {ll.anomalous_robots}")
     env = load_env(data.meta["environment"])
     tables = load_tables(tables_dir)
     oracle = LikelihoodRatio(tables["nominal"], {k: tables[k] for k in ("slow", "fast")},

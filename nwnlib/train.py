@@ -21,7 +21,7 @@ import math
 import os
 import random
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -136,11 +136,16 @@ def micro_batches(group: Sequence[int], lengths: Sequence[int], heads: int,
     >>> micro_batches([0, 1, 2], [10, 400, 20], heads=4, budget=4 * 400 ** 2)
     [[0, 2], [1]]
     """
+    return _cut(group, lengths, lambda b, longest: b * heads * longest * longest <= budget)
+
+
+def _cut(indices: Iterable[int], lengths: Sequence[int], fits: Callable[[int, int], bool]
+         ) -> list[list[int]]:
+    """``indices`` sorted by (length, index), cut greedily where ``fits(B, L_max)`` fails."""
     parts: list[list[int]] = []
     cur: list[int] = []
-    for i in sorted(group, key=lambda j: (lengths[j], j)):
-        longest = max(lengths[i], 1)
-        if cur and (len(cur) + 1) * heads * longest * longest > budget:
+    for i in sorted(indices, key=lambda j: (lengths[j], j)):
+        if cur and not fits(len(cur) + 1, max(lengths[i], 1)):
             parts.append(cur)
             cur = []
         cur.append(i)
@@ -169,17 +174,8 @@ def inference_batches(lengths: Sequence[int], heads: int, max_batch: int = 256,
     if max_batch < 1 or tokens < 1:
         raise ValueError(f"inference_batches: max_batch and tokens must be >= 1, "
                          f"got {max_batch!r}, {tokens!r}")
-    parts: list[list[int]] = []
-    cur: list[int] = []
-    for i in sorted(range(len(lengths)), key=lambda j: (lengths[j], j)):
-        longest, b = max(lengths[i], 1), len(cur) + 1
-        if cur and (b > max_batch or b * longest > tokens or b * heads * longest * longest > budget):
-            parts.append(cur)
-            cur = []
-        cur.append(i)
-    if cur:
-        parts.append(cur)
-    return parts
+    return _cut(range(len(lengths)), lengths, lambda b, longest: (
+        b <= max_batch and b * longest <= tokens and b * heads * longest * longest <= budget))
 
 
 def _encoded(trajectories, groups, vocab, lengths, heads

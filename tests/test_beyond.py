@@ -435,3 +435,17 @@ def test_likelihood_ratio_on_a_generated_low_level_dataset(tmp_path):
     test = list(result.split.test)
     assert out["likelihood_ratio"] == pipeline._rounded(tr.metrics([y[i] for i in test], s[test], 0.0))
     assert all("likelihood_ratio_flagged" in r for r in out["by_variant"].values())
+
+
+def test_robot_timing_rejects_more_than_one_anomalous_robot(tmp_path):
+    import dataclasses
+
+    from nwnlib import pipeline
+    from nwnlib.beyond import robot_timing
+
+    params = pipeline.load(scale="smoke")
+    gen = dataclasses.replace(params.generator,
+                              low_level=dataclasses.replace(params.generator.low_level, anomalous_robots=2))
+    with pytest.raises(ValueError, match=r"generator.low_level.anomalous_robots: .* got 2"):
+        robot_timing(dataclasses.replace(params, generator=gen), tmp_path / "ll", tmp_path / "m.pt",
+                     tmp_path / "tables")
