@@ -26,6 +26,7 @@ from .cases import Case
 from .config import Params
 from .env import load as load_env
 from .localise import monitor_blame
+from .oracle import log_duration
 from .pipeline import _rounded, _start_labels
 
 __all__ = ["HELD_OUT", "conditioned", "cross_environment", "localisation", "robot_timing",
@@ -159,10 +160,6 @@ def localisation(data_dir: str | Path, model_path: str | Path) -> dict[str, Any]
                                        if blame_rows else None}}
 
 
-def _log_duration(a: trajlog.Action) -> float:
-    return math.log(max(a.duration, 1e-9))  # a logged 0 s move stays finite
-
-
 def timing_statistic(trajectory: trajlog.Trajectory, log_mean: dict[tuple[int, int], float],
                      log_sd: float) -> float:
     """The largest |z| over robots of the mean log-duration excess of a robot's moves over each
@@ -179,7 +176,7 @@ def timing_statistic(trajectory: trajlog.Trajectory, log_mean: dict[tuple[int, i
         for a in step:
             mean = log_mean.get((a.p_start, a.p_end))
             if mean is not None:
-                excess.setdefault(a.robot, []).append(_log_duration(a) - mean)
+                excess.setdefault(a.robot, []).append(log_duration(a) - mean)
     return max((abs(float(np.mean(v))) * math.sqrt(len(v)) / log_sd for v in excess.values()),
                default=0.0)
 
@@ -211,7 +208,7 @@ def robot_timing(params: Params, data_dir: str | Path, model_path: str | Path,
         if y[i] == 0:
             for step in data.trajectories[i]:
                 for a in step:
-                    logs.setdefault((a.p_start, a.p_end), []).append(_log_duration(a))
+                    logs.setdefault((a.p_start, a.p_end), []).append(log_duration(a))
     log_mean = {m: float(np.mean(v)) for m, v in logs.items()}
     log_sd = float(np.sqrt(np.mean([np.var(v) for v in logs.values()])))
     score = {i: timing_statistic(data.trajectories[i], log_mean, log_sd) for i in (*s.val, *s.test)}

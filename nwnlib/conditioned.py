@@ -12,7 +12,6 @@ with the same seed), so test sets are comparable.
 
 from __future__ import annotations
 
-import math
 import random
 import time
 from collections.abc import Sequence
@@ -231,20 +230,7 @@ def fit(trajectories: Sequence[Trajectory], y: Sequence[int], missions: Sequence
 
     val_y = np.array([y[i] for part, _ in val for i in part])
 
-    best, best_loss, since, history, best_epoch = None, math.inf, 0, [], 0
-    for epoch in range(tc.epochs):
-        total = train._epoch(model, opt, loss_fn, y_t, batches, rng)
-        val_loss, val_p = train._evaluate_batches(model, val, y_t, loss_fn)
-        history.append({"epoch": epoch + 1, "train_loss": total / len(split.train),
-                        "val_loss": val_loss, "val_f1": train.metrics(val_y, val_p, 0.5)["f1"]})
-        if best is None or val_loss < best_loss - tc.min_delta:
-            best_loss, since, best_epoch = val_loss, 0, epoch + 1
-            best = {k: v.detach().clone() for k, v in model.state_dict().items()}
-        else:
-            since += 1
-            if since >= tc.patience:
-                break
-    model.load_state_dict(best)
-    _, val_p = train._evaluate_batches(model, val, y_t, loss_fn)
+    history, best_epoch, val_p = train.optimise(model, opt, loss_fn, y_t, batches, val, val_y, tc,
+                                                rng)
     return ConditionedResult(model, vocab, train.best_threshold(val_y, val_p), history, best_epoch,
                              time.perf_counter() - t0)

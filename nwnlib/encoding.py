@@ -159,49 +159,51 @@ def encode(trajectories: Sequence[Trajectory], vocab: Vocabulary) -> Batch:
         raise ValueError("every trajectory needs at least one action")
     width = max(lengths)
     k = vocab.n_labels
-    robot = np.zeros((n, width), np.int64)
-    ps = np.zeros((n, width), np.int64)
-    pe = np.zeros((n, width), np.int64)
-    lab = np.zeros((n, width, k), np.float32)
-    dur = np.zeros((n, width), np.float32)
-    step = np.zeros((n, width), np.int64)
-    mask = np.zeros((n, width), bool)
-    r_raw = np.zeros((n, width), np.float32)
-    p_raw = np.zeros((n, width, 2), np.float32)
-    y_raw = np.zeros((n, width, 2), np.float32)
+    # one pass over the actions into flat arrays, then whole-array writes (per-field numpy
+    # scalar stores were most of inference's Python time); label sets are encoded once per
+    # distinct (origin labels, destination labels) pair
+    robots, places, pairs = vocab.robots, vocab.places, {}
+    acts = [a for traj in trajectories for actions in traj for a in actions]
+    ids = np.array([(robots.get(a.robot, 0), places.get(a.p_start, 0), places.get(a.p_end, 0),
+                     pairs.setdefault((a.y_start, a.y_end), len(pairs)), a.robot, a.p_start,
+                     a.p_end) for a in acts], np.int64).reshape(-1, 7)          # (N, 7)
+    steps = np.array([s for traj in trajectories for s, actions in enumerate(traj)
+                      for _ in actions], np.int64)                              # (N,)
+    rows = np.concatenate([np.arange(length) + b * width for b, length in enumerate(lengths)])
     unknown = vocab.unknown
-    for b, traj in enumerate(trajectories):
-        j = 0
-        for s, actions in enumerate(traj):
-            for a in actions:
-                ri = vocab.robots.get(a.robot, 0)
-                si, ei = vocab.places.get(a.p_start, 0), vocab.places.get(a.p_end, 0)
-                if ri == 0:
-                    unknown["robot"] += 1
-                if si == 0:
-                    unknown["place"] += 1
-                if ei == 0:
-                    unknown["place"] += 1
-                robot[b, j], ps[b, j], pe[b, j] = ri, si, ei
-                for y in a.y_start:
-                    i = vocab.labels.get(y)
-                    if i is None:
-                        unknown["label"] += 1
-                    else:
-                        lab[b, j, i] -= 1.0
-                for y in a.y_end:
-                    i = vocab.labels.get(y)
-                    if i is None:
-                        unknown["label"] += 1
-                    else:
-                        lab[b, j, i] += 1.0   # a label at both ends cancels to 0
-                dur[b, j] = float(a.duration)
-                step[b, j] = s
-                mask[b, j] = True
-                r_raw[b, j] = a.robot
-                p_raw[b, j] = (a.p_start, a.p_end)
-                y_raw[b, j] = (_label_number(a.y_start), _label_number(a.y_end))
-                j += 1
+    # label transitions: -1 at the origin's labels, +1 at the destination's (both: 0)
+    table = np.zeros((len(pairs), k), np.float32)                               # (P, N_reg)
+    missing = np.zeros(len(pairs), np.int64)
+    numbers = np.zeros((len(pairs), 2), np.float32)
+    for (ys, ye), p in pairs.items():
+        for labels, sign in ((ys, -1.0), (ye, 1.0)):
+            for y in labels:
+                i = vocab.labels.get(y)
+                if i is None:
+                    missing[p] += 1
+                else:
+                    table[p, i] += sign
+        numbers[p] = (_label_number(ys), _label_number(ye))
+    counts = (("robot", int((ids[:, 0] == 0).sum())),
+              ("place", int((ids[:, 1] == 0).sum() + (ids[:, 2] == 0).sum())),
+              ("label", int(missing[ids[:, 3]].sum())))
+    for key, count in counts:
+        if count:
+            unknown[key] += count
+
+    def field(values, dtype, shape=()) -> np.ndarray:
+        out = np.zeros((n * width, *shape), dtype)
+        out[rows] = values
+        return out.reshape(n, width, *shape)
+
+    robot, ps, pe = field(ids[:, 0], np.int64), field(ids[:, 1], np.int64), field(ids[:, 2], np.int64)
+    lab = field(table[ids[:, 3]], np.float32, (k,))
+    dur = field(np.array([a.duration for a in acts], np.float32), np.float32)
+    step = field(steps, np.int64)
+    mask = field(True, bool)
+    r_raw = field(ids[:, 4], np.float32)
+    p_raw = field(ids[:, 5:7], np.float32, (2,))
+    y_raw = field(numbers[ids[:, 3]], np.float32, (2,))
     return Batch(torch.from_numpy(robot), torch.from_numpy(ps), torch.from_numpy(pe),
                  torch.from_numpy(lab), torch.from_numpy(dur), torch.from_numpy(step),
                  torch.from_numpy(mask), torch.from_numpy(r_raw), torch.from_numpy(p_raw),

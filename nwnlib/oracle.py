@@ -38,9 +38,9 @@ import numpy as np
 
 from .durations import DurationTable
 from .env import Environment
-from .trajlog import Trajectory
+from .trajlog import Action, Trajectory
 
-__all__ = ["LikelihoodRatio", "capacities"]
+__all__ = ["LikelihoodRatio", "capacities", "log_duration"]
 
 TIMING_VARIANTS = ("slow", "fast", "slowdown")
 SLOWDOWN_AFTER = (1, 2, 3)   # the generator's ``rng.randint(1, 3)`` nominal moves before it
@@ -73,6 +73,16 @@ def _logpdf(x: float, mu: float, sd: float) -> float:
 def _logsumexp(xs: Sequence[float]) -> float:
     top = max(xs)
     return top + math.log(sum(math.exp(x - top) for x in xs)) if top > -math.inf else top
+
+
+def log_duration(a: Action) -> float:
+    """The natural log of a move's duration; a logged 0 s move stays finite (log 1e-9).
+
+    >>> from nwnlib.trajlog import loads
+    >>> round(log_duration(loads("r1(5):p9(y4),p6(y3)\\n")[0][0][0]), 4)
+    1.6094
+    """
+    return math.log(max(float(a.duration), 1e-9))
 
 
 class LikelihoodRatio:
@@ -115,7 +125,7 @@ class LikelihoodRatio:
                 if key not in self.nominal:
                     raise ValueError(f"move p{a.p_start} -> p{a.p_end} of robot r{a.robot} is not "
                                      "in the duration tables")
-                x = math.log(max(float(a.duration), 1e-9))
+                x = log_duration(a)
                 base = _logpdf(x, *self.nominal[key])
                 r = out.setdefault(a.robot, {k: [] for k in self.profiles})
                 for k, table in self.profiles.items():

@@ -262,25 +262,34 @@ def _limited(trajectories, segments, limit: int | None):
     return out, segs
 
 
-def published(params: Params, root: str | Path = ".", progress: bool = False) -> dict[str, Any]:
-    """The detector trained on each published DatasetK_noisy (held-out 10 %) and tested on
-    TestsetK_noisy, with README labels (``readme``) and, where the mission is known, labels
-    recomputed by replay (``replay``). ``{"available": False, ...}`` when the data is absent."""
-    from . import train
-
+def published_files(params: Params, root: str | Path = ".") -> dict[str, tuple[list, list]] | None:
+    """Each configured published file (``Dataset{k}_noisy``, ``Testset{k}_noisy``) read once:
+    ``{name: (trajectories, README segments)}``, cut to ``published_limit`` per segment at smoke
+    scale; None when the data directory is absent."""
     data = Path(params.published.data)
     data = data if data.is_absolute() else Path(root) / data
     if not data.is_dir():
+        return None
+    return {name: _limited(trajlog.read(data / f"{name}.txt"),
+                           authors.preset(f"ShoppingMall/{name}"), params.published_limit)
+            for k in params.published.datasets for name in (f"Dataset{k}_noisy", f"Testset{k}_noisy")}
+
+
+def published(params: Params, root: str | Path = ".", progress: bool = False,
+              files: dict[str, tuple[list, list]] | None = None) -> dict[str, Any]:
+    """The detector trained on each published DatasetK_noisy (held-out 10 %) and tested on
+    TestsetK_noisy, with README labels (``readme``) and, where the mission is known, labels
+    recomputed by replay (``replay``). ``{"available": False, ...}`` when the data is absent.
+    ``files`` (from :func:`published_files`) saves reading them again."""
+    from . import train
+
+    files = files if files is not None else published_files(params, root)
+    if files is None:
         return {"available": False, "data": str(params.published.data), "rows": []}
     rows = []
     for k in params.published.datasets:
-        train_file, test_file = data / f"Dataset{k}_noisy.txt", data / f"Testset{k}_noisy.txt"
-        trajs, segs = _limited(trajlog.read(train_file),
-                               authors.preset(f"ShoppingMall/Dataset{k}_noisy"),
-                               params.published_limit)
-        tests, test_segs = _limited(trajlog.read(test_file),
-                                    authors.preset(f"ShoppingMall/Testset{k}_noisy"),
-                                    params.published_limit)
+        trajs, segs = files[f"Dataset{k}_noisy"]
+        tests, test_segs = files[f"Testset{k}_noisy"]
         for labels in ("readme", "replay"):
             if labels == "replay" and k not in params.published.relabel:
                 continue
@@ -302,13 +311,17 @@ def published(params: Params, root: str | Path = ".", progress: bool = False) ->
             "limit": params.published_limit}
 
 
-def replay_published(params: Params, root: str | Path = ".") -> list[dict[str, Any]]:
+def replay_published(params: Params, root: str | Path = ".",
+                     files: dict[str, tuple[list, list]] | None = None) -> list[dict[str, Any]]:
     """Replay each published file with a known mission under ``renew``: how many runs of each
-    README segment the normal net accepts (NOTES.md's label-noise counts)."""
+    README segment the normal net accepts (NOTES.md's label-noise counts). ``files`` as for
+    :func:`published`."""
     from .replay import replay
 
-    data = Path(params.published.data)
-    data = data if data.is_absolute() else Path(root) / data
+    files = files if files is not None else published_files(params, root)
+    if files is None:
+        raise FileNotFoundError(f"published.data: no directory {params.published.data} "
+                                f"(relative to {root})")
     env = load_env("shopping_mall")
     out = []
     for k in params.published.datasets:
@@ -316,8 +329,7 @@ def replay_published(params: Params, root: str | Path = ".") -> list[dict[str, A
             continue
         for kind in ("Dataset", "Testset"):
             name = f"{kind}{k}_noisy"
-            trajs, segs = _limited(trajlog.read(data / f"{name}.txt"),
-                                   authors.preset(f"ShoppingMall/{name}"), params.published_limit)
+            trajs, segs = files[name]
             results = replay(env, authors.MISSIONS[k], trajs, semantics="renew")
             for a, b, label, seg in segs:
                 out.append({"file": name, "segment": seg, "label": label, "runs": b - a,

@@ -219,32 +219,43 @@ def fit(trajectories: Sequence[Trajectory], y: Sequence[int], config: ModelConfi
         trajectories, _batches(s.val, lengths, tc.batch_size, random.Random(0)), vocab, lengths,
         cfg.heads) for mb in parts]                # to the longest
     vocab.unknown.clear()  # validation ids unseen in training are expected; do not report them later
+    val_y = np.array([y[i] for g, _ in val_batches for i in g])
+    history, best_epoch, val_p = optimise(model, opt, loss_fn, y_t, train_batches, val_batches,
+                                          val_y, tc, rng, _bar(tc.epochs, progress))
+    threshold = best_threshold(val_y, val_p)
+    return TrainResult(model, vocab, threshold, s, history, best_epoch, time.perf_counter() - t0)
+
+
+def optimise(model: nn.Module, opt: torch.optim.Optimizer, loss_fn: nn.Module, y_t: torch.Tensor,
+             train_batches: list, val_batches: list, val_y: np.ndarray, tc: TrainConfig,
+             rng: random.Random, bar=None) -> tuple[list[dict[str, float]], int, np.ndarray]:
+    """The epochs of :func:`fit` (and ``conditioned.fit``): train on ``train_batches`` (from
+    :func:`_encoded`), watch the loss on ``val_batches`` (micro-batches, labels ``val_y`` in their
+    order), stop after ``tc.patience`` epochs without an improvement of ``tc.min_delta``, and
+    leave ``model`` at its best epoch. Returns the history, the best epoch and the validation
+    probabilities of the best model."""
+    bar = bar or _NoBar()
+    n_train = sum(len(g) for g, _ in train_batches)
     best, best_loss, since, history, best_epoch = None, math.inf, 0, [], 0
-    bar = _bar(tc.epochs, progress)
     for epoch in range(tc.epochs):
         total = _epoch(model, opt, loss_fn, y_t, train_batches, rng)
         val_loss, val_p = _evaluate_batches(model, val_batches, y_t, loss_fn)
-        val_y = np.array([y[i] for g, _ in val_batches for i in g])
         m = metrics(val_y, val_p, 0.5)
-        history.append({"epoch": epoch + 1, "train_loss": total / len(s.train), "val_loss": val_loss,
+        history.append({"epoch": epoch + 1, "train_loss": total / n_train, "val_loss": val_loss,
                         "val_accuracy": m["accuracy"], "val_f1": m["f1"]})
-        bar.set_postfix(loss=f"{total / len(s.train):.3f}", val_loss=f"{val_loss:.3f}",
+        bar.set_postfix(loss=f"{total / n_train:.3f}", val_loss=f"{val_loss:.3f}",
                         val_f1=f"{m['f1']:.3f}")
         bar.update(1)
-        if val_loss < best_loss - tc.min_delta or best is None:
-            best_loss, since = val_loss, 0
+        if best is None or val_loss < best_loss - tc.min_delta:
+            best_loss, since, best_epoch = val_loss, 0, epoch + 1
             best = {k: v.detach().clone() for k, v in model.state_dict().items()}
-            best_epoch = epoch + 1
         else:
             since += 1
             if since >= tc.patience:
                 break
     bar.close()
     model.load_state_dict(best)
-    _, val_p = _evaluate_batches(model, val_batches, y_t, loss_fn)
-    val_y = np.array([y[i] for g, _ in val_batches for i in g])
-    threshold = best_threshold(val_y, val_p)
-    return TrainResult(model, vocab, threshold, s, history, best_epoch, time.perf_counter() - t0)
+    return history, best_epoch, _evaluate_batches(model, val_batches, y_t, loss_fn)[1]
 
 
 def _epoch(model, opt, loss_fn, y_t, batches, rng: random.Random) -> float:

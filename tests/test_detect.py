@@ -178,6 +178,66 @@ def test_encode_log_order_step_index_and_label_transitions():
     assert not vocab.unknown
 
 
+def _reference_encode(trajectories, vocab):
+    """A second, plain implementation of DESIGN.md §6's fields: one action at a time."""
+    width = max(n_actions(t) for t in trajectories)
+    rows = {f: [] for f in ("robot", "p_start", "p_end", "labels", "duration", "step", "mask",
+                            "robot_raw", "place_raw", "label_raw")}
+    unknown = {"robot": 0, "place": 0, "label": 0}
+
+    def number(labels):
+        return float(re.sub(r"\D", "", min(labels)) or 0) if labels else 0.0
+
+    for traj in trajectories:
+        row = {f: [] for f in rows}
+        for s, step in enumerate(traj):
+            for a in step:
+                ids = [vocab.robots.get(a.robot, 0), vocab.places.get(a.p_start, 0),
+                       vocab.places.get(a.p_end, 0)]
+                unknown["robot"] += ids[0] == 0
+                unknown["place"] += (ids[1] == 0) + (ids[2] == 0)
+                lab = [0.0] * vocab.n_labels
+                for y in a.y_start | a.y_end:
+                    if y in vocab.labels:
+                        lab[vocab.labels[y]] = (y in a.y_end) - (y in a.y_start)
+                unknown["label"] += sum(y not in vocab.labels for y in a.y_start)
+                unknown["label"] += sum(y not in vocab.labels for y in a.y_end)
+                for f, v in zip(rows, (*ids, lab, a.duration, s, True, a.robot,
+                                       [a.p_start, a.p_end],
+                                       [number(a.y_start), number(a.y_end)]), strict=True):
+                    row[f].append(v)
+        pad = width - len(row["robot"])
+        for f, v in row.items():
+            zero = [0.0] * len(v[0]) if isinstance(v[0], list) else 0
+            rows[f].append(v + [zero] * pad)
+    return rows, {k: v for k, v in unknown.items() if v}
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_encode_equals_a_plain_per_action_encoding(seed):
+    """The array-wise ``encode`` against :func:`_reference_encode` on random runs whose robots,
+    places and labels are partly unseen in training (unknown ids, label sets of 0-3 labels)."""
+    rng = random.Random(seed)
+
+    def labels():
+        return frozenset(f"y{rng.randint(1, 40)}" for _ in range(rng.randint(0, 3)))
+
+    def run():
+        return tuple(tuple(Action(rng.randint(1, 12), round(rng.uniform(0, 20), 3),
+                                  rng.randint(1, 40), rng.randint(1, 40), labels(), labels())
+                           for _ in range(rng.randint(1, 3))) for _ in range(rng.randint(1, 9)))
+
+    trajs = [run() for _ in range(30)]
+    trajs.insert(rng.randrange(3, 30), ((Action(99, 1.0, 99, 98, frozenset({"y99"}), frozenset()),),))
+    vocab = Vocabulary.fit(trajs[:3])        # few runs: many ids of the rest are unseen
+    b = encode(trajs, vocab)
+    want, unknown = _reference_encode(trajs, vocab)
+    assert set(unknown) == {"robot", "place", "label"} and dict(vocab.unknown) == unknown
+    for f, v in want.items():
+        got = getattr(b, f)
+        assert got.tolist() == torch.tensor(v, dtype=got.dtype).tolist(), f
+
+
 def test_labels_in_natural_order():
     t = trajlog.loads("r1(5):p1(y10),p2(y2)-r2(1):p3(y1),p2(y2)\n\n")
     assert Vocabulary.fit(t).labels == {"y1": 0, "y2": 1, "y10": 2}

@@ -151,3 +151,41 @@ def test_pipeline_load_names_a_bad_scale(tmp_path):
 def test_new_sections_reject_bad_values(section, value, message):
     with pytest.raises(ConfigError, match=message):
         from_mapping(Params, {section: value}, "params.yaml")
+
+
+def test_published_files_are_read_once_for_both_cells(tmp_path, monkeypatch):
+    """Notebook 06 reads each published file once (``pipeline.published_files``) and hands it to
+    the replay and the training cells; the replay of pre-read files equals the replay that reads
+    them itself, and absent data is said, not guessed."""
+    import dataclasses
+    import shutil
+
+    from nwnlib import pipeline, trajlog
+
+    sample = Path(__file__).parent / "data" / "authors" / "Dataset1_noisy_first300.txt"
+    for name in ("Dataset1_noisy.txt", "Testset1_noisy.txt"):
+        shutil.copy(sample, tmp_path / name)
+    p = pipeline.load(ROOT / "params.yaml", "smoke")
+    p = dataclasses.replace(p, published=dataclasses.replace(
+        p.published, data=str(tmp_path), datasets=("1",), relabel=("1",)))
+    reads = []
+    real_read = trajlog.read
+    monkeypatch.setattr(trajlog, "read", lambda path: reads.append(Path(path).name) or real_read(path))
+    files = pipeline.published_files(p)
+    assert sorted(files) == ["Dataset1_noisy", "Testset1_noisy"]
+    assert sorted(reads) == ["Dataset1_noisy.txt", "Testset1_noisy.txt"]
+    trajs, segs = files["Dataset1_noisy"]
+    assert len(trajs) == sum(b - a for a, b, _, _ in segs) > 0
+    assert trajs[0] == real_read(sample)[0]
+    given = pipeline.replay_published(p, files=files)
+    assert len(reads) == 2                        # nothing read again
+    assert given == pipeline.replay_published(p)  # which reads the files itself
+    assert len(reads) == 4
+    assert {r["file"] for r in given} == {"Dataset1_noisy", "Testset1_noisy"}
+
+    absent = dataclasses.replace(p, published=dataclasses.replace(p.published,
+                                                                  data=str(tmp_path / "none")))
+    assert pipeline.published_files(absent) is None
+    assert pipeline.published(absent)["available"] is False
+    with pytest.raises(FileNotFoundError, match="published.data: no directory"):
+        pipeline.replay_published(absent)
