@@ -227,10 +227,8 @@ def fit(trajectories: Sequence[Trajectory], y: Sequence[int], missions: Sequence
         split.val, lengths, tc.batch_size, random.Random(0)), vocab, mvocab, lengths, config.heads)
         for p in parts]
     vocab.unknown.clear()
-
     val_y = np.array([y[i] for part, _ in val for i in part])
-
-    history, best_epoch, val_p = train.optimise(model, opt, loss_fn, y_t, batches, val, val_y, tc,
-                                                rng)
+    history, best_epoch, val_p = train._optimise(model, opt, loss_fn, y_t, batches, val, val_y, tc,
+                                                 rng)
     return ConditionedResult(model, vocab, train.best_threshold(val_y, val_p), history, best_epoch,
                              time.perf_counter() - t0)

@@ -220,15 +220,15 @@ def fit(trajectories: Sequence[Trajectory], y: Sequence[int], config: ModelConfi
         cfg.heads) for mb in parts]                # to the longest
     vocab.unknown.clear()  # validation ids unseen in training are expected; do not report them later
     val_y = np.array([y[i] for g, _ in val_batches for i in g])
-    history, best_epoch, val_p = optimise(model, opt, loss_fn, y_t, train_batches, val_batches,
-                                          val_y, tc, rng, _bar(tc.epochs, progress))
+    history, best_epoch, val_p = _optimise(model, opt, loss_fn, y_t, train_batches, val_batches,
+                                           val_y, tc, rng, _bar(tc.epochs, progress))
     threshold = best_threshold(val_y, val_p)
     return TrainResult(model, vocab, threshold, s, history, best_epoch, time.perf_counter() - t0)
 
 
-def optimise(model: nn.Module, opt: torch.optim.Optimizer, loss_fn: nn.Module, y_t: torch.Tensor,
-             train_batches: list, val_batches: list, val_y: np.ndarray, tc: TrainConfig,
-             rng: random.Random, bar=None) -> tuple[list[dict[str, float]], int, np.ndarray]:
+def _optimise(model: nn.Module, opt: torch.optim.Optimizer, loss_fn: nn.Module, y_t: torch.Tensor,
+              train_batches: list, val_batches: list, val_y: np.ndarray, tc: TrainConfig,
+              rng: random.Random, bar=None) -> tuple[list[dict[str, float]], int, np.ndarray]:
     """The epochs of :func:`fit` (and ``conditioned.fit``): train on ``train_batches`` (from
     :func:`_encoded`), watch the loss on ``val_batches`` (micro-batches, labels ``val_y`` in their
     order), stop after ``tc.patience`` epochs without an improvement of ``tc.min_delta``, and

@@ -1,0 +1,96 @@
+"""Learning curve of the detector on one case: is it limited by the data? (paper §IV-B's setup
+with more runs than the paper's 2,000).
+
+Generates ``--n`` runs of the case (``params.yaml``'s generator and seed, timed by the low-level
+tables in ``--tables`` when given), splits them 80/10/10 as ``train.split`` does (seeded, by
+content hash), and trains the ``params.yaml`` detector on label-balanced, seeded subsets of the
+training split of growing size. Every size is validated (early stopping, threshold) and tested
+on the same validation and test runs, so the sizes differ only in the training data. One JSON
+line per size on stdout, and all of them in ``--out`` (written atomically).
+
+    python scripts/learning_curve.py --case sequentiality [--n 8000] [--sizes 1600,3200,6400]
+        [--tables build/lowlevel] [--data DIR] [--scale full|smoke] [--out FILE]
+
+``--data DIR`` keeps the generated dataset there (and reuses it when it exists).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import random
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from nwnlib import pipeline, train, trajlog
+
+
+def subsets(train_idx, y, sizes, seed: int) -> list[tuple[int, ...]]:
+    """For each size, the first size/2 runs of each label of the seeded shuffle of ``train_idx``
+    (so the subsets are nested and balanced)."""
+    order = list(train_idx)
+    random.Random(seed).shuffle(order)
+    by_label = {lab: [i for i in order if y[i] == lab] for lab in (0, 1)}
+    out = []
+    for size in sizes:
+        if size <= 0 or size % 2:
+            raise ValueError(f"--sizes: expected positive even sizes, got {size}")
+        half = size // 2
+        short = [lab for lab, idx in by_label.items() if len(idx) < half]
+        if short:
+            raise ValueError(f"--sizes: {size} needs {half} training runs of each label, the "
+                             f"split has {len(by_label[0])} normal and {len(by_label[1])} spurious")
+        out.append(tuple(by_label[0][:half] + by_label[1][:half]))
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--case", required=True)
+    ap.add_argument("--n", type=int, default=8000, help="runs generated (half normal)")
+    ap.add_argument("--sizes", default="1600,3200,6400", help="training-set sizes, comma-separated")
+    ap.add_argument("--params", default="params.yaml")
+    ap.add_argument("--scale", default="full", choices=["full", "smoke"])
+    ap.add_argument("--tables", help="low-level duration tables (the lowlevel stage's build/lowlevel)")
+    ap.add_argument("--data", help="where the generated dataset is kept (reused when present)")
+    ap.add_argument("--out", help="JSON file of all sizes")
+    a = ap.parse_args(argv)
+    sizes = [int(s) for s in a.sizes.split(",")]
+    p = pipeline.load(a.params, a.scale)
+    p = dataclasses.replace(p, cases=dataclasses.replace(p.cases, n=a.n))
+    data_dir = Path(a.data) if a.data else Path(tempfile.mkdtemp(prefix="nwn-curve-"))
+    if not (data_dir / "labels.csv").exists():
+        if a.tables:
+            pipeline.generate_case(p, a.case, a.tables, data_dir)
+        else:
+            from nwnlib.generate import generate
+
+            generate(a.case, a.n, p.seed, p.environment.name, p.generator).write(data_dir)
+    data = trajlog.read_dataset(data_dir)
+    if len(data.trajectories) != a.n:
+        raise ValueError(f"{data_dir}: holds {len(data.trajectories)} runs, --n is {a.n}")
+    t, y = data.trajectories, data.y
+    s = train.split(t, y, p.train.seed, p.train.val_fraction, p.train.test_fraction)
+    rows = []
+    for size, sub in zip(sizes, subsets(s.train, y, sizes, p.seed), strict=True):
+        t0 = time.perf_counter()
+        r = train.fit(t, y, p.model, p.train, data_split=train.Split(sub, s.val, s.test))
+        p_test = train.predict(r.model, [t[i] for i in s.test], r.vocab)
+        m = train.metrics([y[i] for i in s.test], p_test, r.threshold)
+        best = r.history[r.best_epoch - 1]
+        rows.append({"case": a.case, "n": a.n, "n_train": size, "val_n": len(s.val),
+                     "test_n": len(s.test), "best_epoch": r.best_epoch, "epochs": len(r.history),
+                     "val_loss": round(best["val_loss"], 4),
+                     "test": {k: round(v, 4) if isinstance(v, float) else v for k, v in m.items()},
+                     "seconds": round(time.perf_counter() - t0, 1)})
+        print(json.dumps(rows[-1]), flush=True)
+    if a.out:
+        trajlog.write_text_atomic(a.out, json.dumps(rows, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

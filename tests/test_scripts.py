@@ -1,0 +1,67 @@
+"""The research scripts under ``scripts/``: ``learning_curve.py`` (the detector trained on
+growing, balanced subsets of one generated dataset, tested on the same runs)."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _load(name: str):
+    spec = importlib.util.spec_from_file_location(name, ROOT / "scripts" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+lc = _load("learning_curve")
+
+
+def test_subsets_are_nested_balanced_and_seeded():
+    y = [i % 3 == 0 for i in range(300)]            # 100 spurious, 200 normal
+    idx = list(range(300))
+    a = lc.subsets(idx, y, [20, 40, 200], seed=0)
+    assert [len(s) for s in a] == [20, 40, 200]
+    for s in a:
+        assert len(set(s)) == len(s) and sum(y[i] for i in s) == len(s) // 2
+    for small, big in zip(a, a[1:], strict=False):  # every subset holds the smaller ones
+        assert set(small) <= set(big)
+    assert a == lc.subsets(idx, y, [20, 40, 200], seed=0)
+    assert a[0] != lc.subsets(idx, y, [20], seed=1)[0]
+
+
+@pytest.mark.parametrize("sizes, message", [
+    ([202], "202 needs 101 training runs of each label, the split has 200 normal and 100 spurious"),
+    ([7], "expected positive even sizes, got 7"),
+])
+def test_subsets_bad_sizes(sizes, message):
+    y = [i % 3 == 0 for i in range(300)]
+    with pytest.raises(ValueError, match=message):
+        lc.subsets(range(300), y, sizes, seed=0)
+
+
+def test_learning_curve_runs_end_to_end(tmp_path, capsys):
+    out = tmp_path / "curve.json"
+    data = tmp_path / "data"
+    args = ["--case", "forbidden_zone", "--n", "60", "--sizes", "16,32", "--scale", "smoke",
+            "--params", str(ROOT / "params.yaml"), "--data", str(data), "--out", str(out)]
+    assert lc.main(args) == 0
+    rows = json.loads(out.read_text())
+    printed = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert rows == printed and [r["n_train"] for r in rows] == [16, 32]
+    assert len({(r["val_n"], r["test_n"]) for r in rows}) == 1       # the same held-out runs
+    for r in rows:
+        m = r["test"]
+        assert m["n"] == r["test_n"] == m["tp"] + m["fp"] + m["fn"] + m["tn"]
+        assert all(0 <= m[k] <= 1 for k in ("accuracy", "precision", "recall", "f1", "roc_auc"))
+    assert (data / "labels.csv").exists()
+    assert lc.main(args) == 0                                          # reuses the dataset
+    again = json.loads(out.read_text())
+    assert [{**r, "seconds": 0} for r in again] == [{**r, "seconds": 0} for r in rows]  # seeded
+    with pytest.raises(ValueError, match="holds 60 runs, --n is 80"):
+        lc.main([*args[:3], "80", *args[4:]])
