@@ -39,8 +39,7 @@ def subsets(train_idx, y, sizes, seed: int) -> list[tuple[int, ...]]:
         if size <= 0 or size % 2:
             raise ValueError(f"--sizes: expected positive even sizes, got {size}")
         half = size // 2
-        short = [lab for lab, idx in by_label.items() if len(idx) < half]
-        if short:
+        if min(len(idx) for idx in by_label.values()) < half:
             raise ValueError(f"--sizes: {size} needs {half} training runs of each label, the "
                              f"split has {len(by_label[0])} normal and {len(by_label[1])} spurious")
         out.append(tuple(by_label[0][:half] + by_label[1][:half]))
@@ -58,7 +57,10 @@ def main(argv=None) -> int:
     ap.add_argument("--data", help="where the generated dataset is kept (reused when present)")
     ap.add_argument("--out", help="JSON file of all sizes")
     a = ap.parse_args(argv)
-    sizes = [int(s) for s in a.sizes.split(",")]
+    try:
+        sizes = [int(s) for s in a.sizes.split(",")]
+    except ValueError:
+        raise ValueError(f"--sizes: expected comma-separated integers, got {a.sizes!r}") from None
     p = pipeline.load(a.params, a.scale)
     p = dataclasses.replace(p, cases=dataclasses.replace(p.cases, n=a.n))
     data_dir = Path(a.data) if a.data else Path(tempfile.mkdtemp(prefix="nwn-curve-"))
@@ -84,7 +86,7 @@ def main(argv=None) -> int:
         rows.append({"case": a.case, "n": a.n, "n_train": size, "val_n": len(s.val),
                      "test_n": len(s.test), "best_epoch": r.best_epoch, "epochs": len(r.history),
                      "val_loss": round(best["val_loss"], 4),
-                     "test": {k: round(v, 4) if isinstance(v, float) else v for k, v in m.items()},
+                     "test": pipeline._rounded(m),
                      "seconds": round(time.perf_counter() - t0, 1)})
         print(json.dumps(rows[-1]), flush=True)
     if a.out:

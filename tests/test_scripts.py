@@ -45,6 +45,13 @@ def test_subsets_bad_sizes(sizes, message):
         lc.subsets(range(300), y, sizes, seed=0)
 
 
+def test_learning_curve_names_a_malformed_sizes_flag(tmp_path):
+    with pytest.raises(ValueError, match=r"--sizes: expected comma-separated integers, got '16,x'"):
+        lc.main(["--case", "forbidden_zone", "--n", "60", "--sizes", "16,x", "--scale", "smoke",
+                 "--params", str(ROOT / "params.yaml"), "--data", str(tmp_path / "d")])
+    assert not (tmp_path / "d").exists()        # rejected before anything is generated
+
+
 def test_learning_curve_runs_end_to_end(tmp_path, capsys):
     out = tmp_path / "curve.json"
     data = tmp_path / "data"
