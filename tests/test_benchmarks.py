@@ -1,0 +1,95 @@
+"""The FLOP accounting of ``benchmarks/``: ``bench_train.flops`` (the FLOP formula every floor
+uses) against torch's own counter, and ``bench_pipeline``'s rebuilt batches against the batches
+``train.fit`` builds."""
+
+from __future__ import annotations
+
+import random
+import sys
+from pathlib import Path
+
+import pytest
+from torch.utils.flop_counter import FlopCounterMode
+
+from nwnlib import train
+from nwnlib.detector_params import ModelConfig, TrainConfig, ablated
+from nwnlib.encoding import Vocabulary, encode
+from nwnlib.generate import generate
+from nwnlib.model import Detector
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+import bench_pipeline  # noqa: E402
+import bench_train  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def runs():
+    d = generate("simultaneity", 60, 0)   # lengths 5..253 tokens: micro-batches get cut
+    return d.trajectories, [int(r["label"]) for r in d.labels]
+
+
+@pytest.mark.parametrize("config", ["paper", "onehot", "raw", "reduced_heads"])
+def test_flop_formula_is_what_torch_counts(runs, config):
+    """The padded count of the formula equals torch's FlopCounterMode on a training-mode forward
+    (the path training takes), and its training count (3 x forward) forward + backward, less the
+    projection's input gradient where the tokens need none (one-hot and raw: no embeddings)."""
+    trajs, _ = runs
+    cfg = ablated(ModelConfig(), config)
+    vocab = Vocabulary.fit(trajs)
+    model = Detector(cfg, vocab).train()
+    b = encode(trajs[:8], vocab)
+    shape = bench_train.batch_shape(b)
+    with FlopCounterMode(display=False) as forward:
+        model(b)
+    with FlopCounterMode(display=False) as both:
+        model(b).sum().backward()
+    real, padded = bench_train.flops(cfg, model.width, [shape], training=False)
+    assert forward.get_total_flops() == padded
+    bsz, length, _ = shape
+    no_input_grad = 0 if cfg.encoding == "learned" else 2 * bsz * length * model.width * cfg.d_model
+    assert both.get_total_flops() == bench_train.flops(cfg, model.width, [shape], training=True)[1] \
+        - no_input_grad
+    assert real < padded            # the batch has padding: the real-token count is the lower floor
+
+
+@pytest.mark.parametrize("config", ["learned", "onehot", "raw"])
+def test_width_is_the_detectors(runs, config):
+    vocab = Vocabulary.fit(runs[0])
+    cfg = ModelConfig(encoding=config)
+    assert bench_pipeline.width(cfg, vocab) == Detector(cfg, vocab).width
+
+
+@pytest.mark.parametrize("heads", [4, 128])
+def test_fit_shapes_are_the_batches_fit_encodes(runs, heads):
+    """Rebuilt without encoding, the micro-batches are those ``train.fit`` encodes (order, sizes,
+    padded length, real tokens); with 128 heads the attention budget cuts some."""
+    trajs, y = runs
+    tc = TrainConfig(batch_size=8)
+    cfg = ModelConfig(heads=heads)
+    s = train.split(trajs, y, tc.seed, tc.val_fraction, tc.test_fraction)
+    lengths = [sum(len(st) for st in t) for t in trajs]
+    vocab = Vocabulary.fit([trajs[i] for i in s.train])
+    tr = train._encoded(trajs, train._batches(s.train, lengths, tc.batch_size, random.Random(tc.seed)),
+                        vocab, lengths, heads)
+    va = train._encoded(trajs, train._batches(s.val, lengths, tc.batch_size, random.Random(0)),
+                        vocab, lengths, heads)
+    got_tr, got_va = bench_pipeline.fit_shapes(cfg, tc, lengths, s)
+    assert got_tr == [bench_train.batch_shape(b) for _, parts in tr for _, b in parts]
+    assert got_va == [bench_train.batch_shape(b) for _, parts in va for _, b in parts]
+    n_groups = len(train._batches(s.train, lengths, tc.batch_size, random.Random(tc.seed)))
+    assert (len(got_tr) > n_groups) == (heads == 128)
+
+
+def test_fit_cost_counts_epochs_and_the_final_validation(runs):
+    trajs, y = runs
+    tc, cfg = TrainConfig(batch_size=8), ModelConfig()
+    s = train.split(trajs, y, tc.seed, tc.val_fraction, tc.test_fraction)
+    lengths = [sum(len(st) for st in t) for t in trajs]
+    one, three = (bench_pipeline.fit_cost(cfg, tc, trajs, lengths, s, e) for e in (1, 3))
+    tr, va = bench_pipeline.fit_shapes(cfg, tc, lengths, s)
+    w = bench_pipeline.width(cfg, Vocabulary.fit([trajs[i] for i in s.train]))
+    f_tr = bench_train.flops(cfg, w, tr, training=True)[0]
+    f_va = bench_train.flops(cfg, w, va, training=False)[0]
+    assert one["flops"] == pytest.approx(f_tr + 2 * f_va)
+    assert three["flops"] - one["flops"] == pytest.approx(2 * (f_tr + f_va))
+    assert one["tokens"] == sum(lengths[i] for i in s.train)
