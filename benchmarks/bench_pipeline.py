@@ -2,7 +2,7 @@
 
 Where do the hours of ``dvc repro`` go, and could any implementation of the configured work meet
 the 30-minute goal on 2 cores? For every model the full-scale pipeline trains (``train@<case>``,
-``ablation@<config>``, ``layers@1``, ``published``'s twelve, ``beyond``'s conditioned model and
+``ablation@<config>``, ``layers@1``, ``published``'s eleven, ``beyond``'s conditioned model and
 its seven office-floor models) this script rebuilds the training and validation batches exactly
 as the stage did (same dataset, ``train.split``, seeded ``train._batches`` length buckets,
 ``train.micro_batches``), counts their FLOPs with ``bench_train.FLOP_FORMULA`` times the epochs
@@ -156,9 +156,11 @@ def main(argv=None) -> int:
     pub = read("published.json")
     files = pipeline.published_files(params, root)
     if files is None or not pub.get("available"):
-        print(f"published: {params.published.data} absent: its twelve fits are not counted")
+        print(f"published: {params.published.data} absent: its fits are not counted")
     else:
         for r in pub["rows"]:
+            if r.get("fit_of", r["labels"]) != r["labels"]:
+                continue  # the row reports another row's fit (the same labels)
             k = r["dataset"][len("Dataset"):-len("_noisy")]
             trajs, segs = files[r["dataset"]]
             y = pipeline.published_labels(k, trajs, segs, r["labels"] == "replay")

@@ -280,7 +280,10 @@ def published(params: Params, root: str | Path = ".", progress: bool = False,
     """The detector trained on each published DatasetK_noisy (held-out 10 %) and tested on
     TestsetK_noisy, with README labels (``readme``) and, where the mission is known, labels
     recomputed by replay (``replay``). ``{"available": False, ...}`` when the data is absent.
-    ``files`` (from :func:`published_files`) saves reading them again."""
+    ``files`` (from :func:`published_files`) saves reading them again. Where the replay gives a
+    file and its test set the README's labels (Dataset2), the README's fit is reported for both
+    (training is deterministic: a second fit would be the same); ``fit_of`` names the labels
+    each row's model was trained on."""
     from . import train
 
     files = files if files is not None else published_files(params, root)
@@ -290,12 +293,17 @@ def published(params: Params, root: str | Path = ".", progress: bool = False,
     for k in params.published.datasets:
         trajs, segs = files[f"Dataset{k}_noisy"]
         tests, test_segs = files[f"Testset{k}_noisy"]
+        done: dict[tuple, dict[str, Any]] = {}   # labels of this file -> its row
         for labels in ("readme", "replay"):
             if labels == "replay" and k not in params.published.relabel:
                 continue
             relabel = labels == "replay"
             y = published_labels(k, trajs, segs, relabel)
             y_test = published_labels(k, tests, test_segs, relabel)
+            same = done.get((tuple(y), tuple(y_test)))
+            if same is not None:  # the replay agrees with the README: the fit would be the same
+                rows.append({**same, "labels": labels, "fit_of": same["labels"]})
+                continue
             result = _fit(params, trajs, y, params.model, progress)
             held = train.evaluate(result, trajs, y)
             p = train.predict(result.model, tests, result.vocab)
@@ -306,7 +314,8 @@ def published(params: Params, root: str | Path = ".", progress: bool = False,
                          "testset": _rounded(train.metrics(y_test, p, result.threshold)),
                          "epochs": len(result.history), "train_seconds": round(result.seconds, 1),
                          "duplicates": result.split.duplicates,
-                         "conflicts": result.split.conflicts})
+                         "conflicts": result.split.conflicts, "fit_of": labels})
+            done[(tuple(y), tuple(y_test))] = rows[-1]
     return {"available": True, "data": str(params.published.data), "rows": rows,
             "limit": params.published_limit}
 

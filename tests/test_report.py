@@ -189,3 +189,40 @@ def test_published_files_are_read_once_for_both_cells(tmp_path, monkeypatch):
     assert pipeline.published(absent)["available"] is False
     with pytest.raises(FileNotFoundError, match="published.data: no directory"):
         pipeline.replay_published(absent)
+
+
+def test_a_replay_that_agrees_with_the_readme_reuses_its_fit(monkeypatch):
+    """Dataset2's replay labels are its README labels: one fit serves both rows (``fit_of``);
+    labels that differ in one run train a second model."""
+    import dataclasses
+
+    from nwnlib import pipeline, trajlog
+
+    data = Path(__file__).parent / "data" / "authors"
+    trajs = (trajlog.read(data / "Dataset2_normal_0-49.txt")
+             + trajlog.read(data / "Dataset2_spurious_1000-1049.txt"))
+    segs = [(0, 50, 0, "normal"), (50, 100, 1, "spurious")]
+    files = {"Dataset2_noisy": (trajs, segs), "Testset2_noisy": (trajs, segs)}
+    p = pipeline.load(ROOT / "params.yaml", "smoke")
+    p = dataclasses.replace(p, published=dataclasses.replace(p.published, datasets=("2",),
+                                                             relabel=("2",)))
+    fits = []
+    real_fit = pipeline._fit
+    monkeypatch.setattr(pipeline, "_fit", lambda *a, **k: fits.append(1) or real_fit(*a, **k))
+    rows = pipeline.published(p, files=files)["rows"]
+    assert len(fits) == 1 and [(r["labels"], r["fit_of"]) for r in rows] == [
+        ("readme", "readme"), ("replay", "readme")]
+    strip = [{k: v for k, v in r.items() if k != "labels"} for r in rows]
+    assert strip[0] == strip[1] and rows[0]["spurious"] == 50
+
+    real_labels = pipeline.published_labels
+
+    def one_differs(k, t, s, relabel):
+        y = real_labels(k, t, s, relabel)
+        return [1 - y[0], *y[1:]] if relabel else y
+
+    monkeypatch.setattr(pipeline, "published_labels", one_differs)
+    fits.clear()
+    rows = pipeline.published(p, files=files)["rows"]
+    assert len(fits) == 2 and [r["fit_of"] for r in rows] == ["readme", "replay"]
+    assert rows[1]["spurious"] == 51
