@@ -39,15 +39,9 @@ from bench_train import FLOP_FORMULA, bench_peak, flops
 
 from nwnlib import conditioned, pipeline, train, trajlog
 from nwnlib.detector_params import ModelConfig, ablated
-from nwnlib.encoding import EMBED, Vocabulary
+from nwnlib.encoding import Vocabulary
 from nwnlib.generate import generate
-
-
-def width(cfg: ModelConfig, vocab) -> int:
-    """The token width of ``model.Detector`` (without building it)."""
-    k, r, p = vocab.n_labels, len(vocab.robots) + 1, len(vocab.places) + 1
-    return {"learned": 3 * EMBED + k + 2 + EMBED, "onehot": r + 2 * p + k + 2 + EMBED,
-            "raw": 7}[cfg.encoding]
+from nwnlib.model import token_width
 
 
 def fit_shapes(cfg: ModelConfig, tc, lengths, split) -> tuple[list, list]:
@@ -64,7 +58,7 @@ def fit_shapes(cfg: ModelConfig, tc, lengths, split) -> tuple[list, list]:
 def fit_cost(cfg: ModelConfig, tc, trajectories, lengths, split, epochs: int) -> dict[str, float]:
     """FLOPs and attention scores of a fit of ``epochs`` epochs, batched as ``train.fit``: each
     epoch a training pass (3 x forward) and a validation pass, and the final validation pass."""
-    w = width(cfg, Vocabulary.fit([trajectories[i] for i in split.train]))
+    w = token_width(cfg, Vocabulary.fit([trajectories[i] for i in split.train]))
     tr, va = fit_shapes(cfg, tc, lengths, split)
     f_tr, f_va = flops(cfg, w, tr, training=True)[0], flops(cfg, w, va, training=False)[0]
     scores = sum(b * cfg.heads * L * L for b, L, _ in tr) * cfg.layers
@@ -72,7 +66,8 @@ def fit_cost(cfg: ModelConfig, tc, trajectories, lengths, split, epochs: int) ->
             "scores": scores, "epochs": epochs}
 
 
-def datasets(params, root: Path) -> tuple[dict[str, trajlog.Dataset | None], str]:
+def datasets(params, root: Path) -> tuple[dict[str, object], str]:
+    """Each case's dataset: the pipeline's, or regenerated when absent (and how, in words)."""
     out, exact = {}, True
     for case in params.cases.names:
         d = root / "build" / "datasets" / case

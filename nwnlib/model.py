@@ -22,7 +22,26 @@ from torch import nn
 from .detector_params import CONFIGS, ModelConfig
 from .encoding import EMBED, Batch, Vocabulary, duration_angle, sinusoidal
 
-__all__ = ["CONFIGS", "Detector", "ModelConfig"]
+__all__ = ["CONFIGS", "Detector", "ModelConfig", "token_width"]
+
+
+def token_width(config: ModelConfig, vocab: Vocabulary) -> int:
+    """The width of one action token under ``config.encoding`` (the projection's input).
+
+    >>> from nwnlib.trajlog import loads
+    >>> vocab = Vocabulary.fit(loads("r1(5):p9(y4),p6(y3)\\nr1(9):p6(y3),p3(y1)\\n"))
+    >>> [token_width(ModelConfig(encoding=e), vocab) for e in ("learned", "onehot", "raw")]
+    [133, 47, 7]
+
+    (3 labels: 96 + 3 + 2 + 32; one robot and three places, each with the unknown id: 2 + 2 * 4
+    + 3 + 2 + 32.)
+    """
+    k = vocab.n_labels
+    if config.encoding == "learned":   # robot, start and end place embeddings; labels; sin/cos; step
+        return 3 * EMBED + k + 2 + EMBED
+    if config.encoding == "onehot":    # the ids one-hot, unknown included
+        return len(vocab.robots) + 1 + 2 * (len(vocab.places) + 1) + k + 2 + EMBED
+    return 1 + 2 + 2 + 1 + 1           # raw: robot id, place ids, label ids, duration, step
 
 
 class Detector(nn.Module):
@@ -40,16 +59,10 @@ class Detector(nn.Module):
         super().__init__()
         self.config, self.t_max = config, vocab.t_max
         self.n_robots, self.n_places = len(vocab.robots) + 1, len(vocab.places) + 1  # + unknown
-        k = vocab.n_labels
         if config.encoding == "learned":
             self.robot_emb = nn.Embedding(self.n_robots, EMBED)
             self.place_emb = nn.Embedding(self.n_places, EMBED)   # shared by start and end
-            width = 3 * EMBED + k + 2 + EMBED
-        elif config.encoding == "onehot":
-            width = self.n_robots + 2 * self.n_places + k + 2 + EMBED
-        else:  # raw: robot id, place ids, label ids, duration, step
-            width = 1 + 2 + 2 + 1 + 1
-        self.width = width
+        self.width = width = token_width(config, vocab)
         self.proj = nn.Linear(width, config.d_model)
         layer = nn.TransformerEncoderLayer(config.d_model, config.heads, config.ff, config.dropout,
                                            activation="gelu", batch_first=True)

@@ -15,7 +15,7 @@ from nwnlib import train
 from nwnlib.detector_params import ModelConfig, TrainConfig, ablated
 from nwnlib.encoding import Vocabulary, encode
 from nwnlib.generate import generate
-from nwnlib.model import Detector
+from nwnlib.model import Detector, token_width
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 import bench_pipeline  # noqa: E402
@@ -52,13 +52,6 @@ def test_flop_formula_is_what_torch_counts(runs, config):
     assert real < padded            # the batch has padding: the real-token count is the lower floor
 
 
-@pytest.mark.parametrize("config", ["learned", "onehot", "raw"])
-def test_width_is_the_detectors(runs, config):
-    vocab = Vocabulary.fit(runs[0])
-    cfg = ModelConfig(encoding=config)
-    assert bench_pipeline.width(cfg, vocab) == Detector(cfg, vocab).width
-
-
 @pytest.mark.parametrize("heads", [4, 128])
 def test_fit_shapes_are_the_batches_fit_encodes(runs, heads):
     """Rebuilt without encoding, the micro-batches are those ``train.fit`` encodes (order, sizes,
@@ -87,7 +80,7 @@ def test_fit_cost_counts_epochs_and_the_final_validation(runs):
     lengths = [sum(len(st) for st in t) for t in trajs]
     one, three = (bench_pipeline.fit_cost(cfg, tc, trajs, lengths, s, e) for e in (1, 3))
     tr, va = bench_pipeline.fit_shapes(cfg, tc, lengths, s)
-    w = bench_pipeline.width(cfg, Vocabulary.fit([trajs[i] for i in s.train]))
+    w = token_width(cfg, Vocabulary.fit([trajs[i] for i in s.train]))
     f_tr = bench_train.flops(cfg, w, tr, training=True)[0]
     f_va = bench_train.flops(cfg, w, va, training=False)[0]
     assert one["flops"] == pytest.approx(f_tr + 2 * f_va)
