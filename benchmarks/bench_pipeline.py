@@ -9,10 +9,10 @@ as the stage did (same dataset, ``train.split``, seeded ``train._batches`` lengt
 the stage ran (read from the committed ``figures/metrics/*.json``; each epoch is a training pass,
 3 x forward, and a validation pass, plus the final validation pass of the best model), and
 divides by the fp32 matmul peak measured in the same run. Against it: the fit's measured
-seconds from the same metrics files (``train_seconds``; ``beyond``'s office-floor fits record
-none). Also printed: the attention scores per epoch (B x heads x L^2 summed), the elementwise work
-of softmax, masking and attention dropout that the FLOP formula leaves out (it explains the
-128-head ablation).
+seconds from the same metrics files (``train_seconds``; ``train_seconds_here`` for the office
+floor). Also printed: the attention scores per epoch (B x heads x L^2 summed), the elementwise
+work of softmax, masking and attention dropout that the FLOP formula leaves out (it explains
+the 128-head ablation).
 
 Exact when the pipeline's ``build/datasets`` exist (after ``dvc repro``); otherwise the datasets
 are regenerated here without the VMAS tables (same generator and seed, nominal durations: the
@@ -183,7 +183,7 @@ def main(argv=None) -> int:
         yo = labels(do)
         rows.append(("beyond", f"{params.beyond.other_environment} {case}", fit_cost(
             base, tc, do.trajectories, lengths_of(do.trajectories), split_of(do.trajectories, yo),
-            r["epochs_here"]), None))
+            r["epochs_here"]), r.get("train_seconds_here")))
 
     print(f"## every fit of the full pipeline: datasets {how}; peak {peak / 1e9:.1f} GFLOP/s")
     print()

@@ -112,7 +112,8 @@ def cross_environment(params: Params, models_dir: str | Path) -> dict[str, Any]:
         rows[case] = {"mall_model": _rounded(train.metrics([y[i] for i in s.test], p, threshold)),
                       "mall_model_warnings": unknown,
                       "trained_here": _rounded(train.evaluate(there, d.trajectories, y)),
-                      "epochs_here": len(there.history)}
+                      "epochs_here": len(there.history),
+                      "train_seconds_here": round(there.seconds, 1)}
     return {"environment": env_name, "cases": rows}
 
 

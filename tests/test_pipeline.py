@@ -140,6 +140,8 @@ def test_smoke_beyond_stage(smoke_repo):
     assert len(out["conditioned"]["held_out"]) == 4
     assert list(out["cross_environment"]["cases"]) == list(CASES)
     assert out["cross_environment"]["environment"] == "office_floor"
+    for row in out["cross_environment"]["cases"].values():   # every fit says how long it took
+        assert row["epochs_here"] >= 1 and row["train_seconds_here"] > 0
 
 
 def test_nbval_over_the_notebooks_after_the_smoke_graph(smoke_repo):
