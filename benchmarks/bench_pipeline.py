@@ -90,7 +90,7 @@ def lengths_of(trajectories) -> list[int]:
     return [sum(len(s) for s in t) for t in trajectories]
 
 
-def params_mission(d, case: str) -> str:
+def mission_of(d, case: str) -> str:
     """The normal mission of a dataset (its meta.json, or the case registry when regenerated)."""
     if isinstance(d, trajlog.Dataset):
         return d.meta["missions"]["normal"]
@@ -172,7 +172,7 @@ def main(argv=None) -> int:
             part.extend(len(trajs) + i for i in idx)
         trajs += dc.trajectories
         y += yc
-        missions += [params_mission(dc, case)] * len(dc.trajectories)
+        missions += [mission_of(dc, case)] * len(dc.trajectories)
     c = beyond["conditioned"]
     rows.append(("beyond", "conditioned (mission tokens counted as tokens)", fit_cost(
         base, tc, trajs, conditioned._lengths(trajs, missions),
