@@ -38,6 +38,7 @@ from _machine import cpu_model, print_totals, table
 from bench_train import FLOP_FORMULA, bench_peak, flops
 
 from nwnlib import conditioned, pipeline, train, trajlog
+from nwnlib.beyond import pooled
 from nwnlib.detector_params import ModelConfig, ablated
 from nwnlib.encoding import Vocabulary
 from nwnlib.generate import generate
@@ -98,6 +99,36 @@ def mission_of(d, case: str) -> str:
     return CASES[case].normal
 
 
+def ablation_runs(params) -> list[tuple[str, ModelConfig]]:
+    """The ablation stage's runs and the layers stage's (the configured L is the train stage's)."""
+    base = params.model
+    return ([(c, ablated(base, c)) for c in params.ablation.configs]
+            + [(f"layers_{L}", dataclasses.replace(base, layers=L)) for L in params.ablation.layers
+               if L != base.layers])
+
+
+def read_metrics(directory: Path, params) -> dict[str, dict]:
+    """Every metrics file the benchmark reads, read before any work, each checked for the keys it
+    needs; a missing or malformed file or key is a ValueError naming the file (and key)."""
+    need: dict[str, tuple[str, ...]] = {f"train_{c}.json": ("epochs", "train_seconds")
+                                        for c in params.cases.names}
+    need |= {f"ablation_{n}.json": ("epochs", "train_seconds") for n, _ in ablation_runs(params)}
+    need |= {"published.json": ("available", "rows"), "beyond.json": ("conditioned",
+                                                                      "cross_environment")}
+    out = {}
+    for name, keys in need.items():
+        path = directory / name
+        try:
+            out[name] = json.loads(path.read_text())
+        except (OSError, ValueError) as e:
+            raise ValueError(f"{path}: cannot read the pipeline's metrics ({e}); run dvc repro") from e
+        missing = [k for k in keys if not isinstance(out[name], dict) or k not in out[name]]
+        if missing:
+            raise ValueError(f"{path}: no key {missing[0]!r} (expected the pipeline's metrics; "
+                             "run dvc repro)")
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--threads", type=int, default=2)
@@ -108,14 +139,10 @@ def main(argv=None) -> int:
     t_all, c_all = time.perf_counter(), time.process_time()
     root = Path(a.params).resolve().parent
     params = pipeline.load(a.params, "full")
-    metrics = Path(a.metrics)
-
-    def read(name: str) -> dict:
-        path = metrics / name
-        try:
-            return json.loads(path.read_text())
-        except (OSError, ValueError) as e:
-            raise SystemExit(f"{path}: cannot read the pipeline's metrics ({e}); run dvc repro") from e
+    try:
+        m = read_metrics(Path(a.metrics), params)
+    except ValueError as e:
+        raise SystemExit(str(e)) from e
 
     print(f"# bench_pipeline: {cpu_model()}, {platform.machine()}, torch {torch.__version__}, "
           f"{a.threads} threads")
@@ -132,23 +159,19 @@ def main(argv=None) -> int:
         return train.split(trajs, y, tc.seed, tc.val_fraction, tc.test_fraction)
 
     for case in params.cases.names:
-        d, m = data[case], read(f"train_{case}.json")
-        y = labels(d)
+        d, mc = data[case], m[f"train_{case}.json"]
         rows.append(("train", case, fit_cost(base, tc, d.trajectories, lengths_of(d.trajectories),
-                                             split_of(d.trajectories, y), m["epochs"]),
-                     m["train_seconds"]))
+                                             split_of(d.trajectories, labels(d)), mc["epochs"]),
+                     mc["train_seconds"]))
     d = data[params.ablation.case]
     y, lens = labels(d), lengths_of(d.trajectories)
     s = split_of(d.trajectories, y)
-    runs = [(c, ablated(base, c)) for c in params.ablation.configs]
-    runs += [(f"layers_{L}", dataclasses.replace(base, layers=L)) for L in params.ablation.layers
-             if L != base.layers]
-    for name, cfg in runs:
-        m = read(f"ablation_{name}.json")
+    for name, cfg in ablation_runs(params):
+        ma = m[f"ablation_{name}.json"]
         stage = "layers" if name.startswith("layers") else "ablation"
-        rows.append((stage, name, fit_cost(cfg, tc, d.trajectories, lens, s, m["epochs"]),
-                     m["train_seconds"]))
-    pub = read("published.json")
+        rows.append((stage, name, fit_cost(cfg, tc, d.trajectories, lens, s, ma["epochs"]),
+                     ma["train_seconds"]))
+    pub, beyond = m["published.json"], m["beyond.json"]
     files = pipeline.published_files(params, root)
     if files is None or not pub.get("available"):
         print(f"published: {params.published.data} absent: its fits are not counted")
@@ -162,21 +185,12 @@ def main(argv=None) -> int:
             rows.append(("published", f"{r['dataset']} {r['labels']}", fit_cost(
                 base, tc, trajs, lengths_of(trajs), split_of(trajs, y), r["epochs"]),
                 r["train_seconds"]))
-    beyond = read("beyond.json")
-    trajs, y, missions, parts = [], [], [], ([], [], [])
-    for case in params.cases.names:
-        dc = data[case]
-        yc = labels(dc)
-        sc = split_of(dc.trajectories, yc)
-        for part, idx in zip(parts, (sc.train, sc.val, sc.test), strict=True):
-            part.extend(len(trajs) + i for i in idx)
-        trajs += dc.trajectories
-        y += yc
-        missions += [mission_of(dc, case)] * len(dc.trajectories)
+    trajs, _, missions, split, _ = pooled(
+        {c: (d.trajectories, labels(d), mission_of(d, c)) for c, d in data.items()}, tc)
     c = beyond["conditioned"]
     rows.append(("beyond", "conditioned (mission tokens counted as tokens)", fit_cost(
-        base, tc, trajs, conditioned._lengths(trajs, missions),
-        train.Split(*(tuple(p) for p in parts)), c["epochs"]), c["train_seconds"]))
+        base, tc, trajs, conditioned._lengths(trajs, missions), split, c["epochs"]),
+        c["train_seconds"]))
     for case, r in beyond["cross_environment"]["cases"].items():
         do = generate(case, params.beyond.cross_n, params.seed, params.beyond.other_environment,
                       params.generator)

@@ -29,7 +29,7 @@ from .localise import monitor_blame
 from .oracle import log_duration
 from .pipeline import _rounded, _start_labels
 
-__all__ = ["HELD_OUT", "conditioned", "cross_environment", "localisation", "robot_timing",
+__all__ = ["HELD_OUT", "conditioned", "cross_environment", "localisation", "pooled", "robot_timing",
            "timing_statistic"]
 
 # Missions never seen in training, on the mall, with the operators of the seven cases.
@@ -45,6 +45,35 @@ HELD_OUT: tuple[Case, ...] = (
 )
 
 
+def pooled(cases, tc) -> tuple[list, list[int], list[str], Any, dict[str, list[int]]]:
+    r"""The conditioned model's data: every case's runs in one list, each with its mission, and
+    the union of the per-case splits (``train.split`` with ``tc``'s seed and fractions, so each
+    case's test runs are its per-case model's). ``cases`` maps a case to ``(trajectories, y,
+    normal mission)``; returns ``(trajectories, y, missions, split, test indices per case)``.
+
+    >>> from nwnlib.train import TrainConfig
+    >>> from nwnlib.trajlog import loads
+    >>> runs = loads("\n".join(f"r1({d}):p9(y4),p6(y3)\n" for d in range(1, 21)))
+    >>> t, y, m, s, tests = pooled({"a": (runs, [i % 2 for i in range(20)], "F y3"),
+    ...                             "b": (runs, [i % 2 for i in range(20)], "F y4")}, TrainConfig())
+    >>> len(t), m[0], m[20], len(s.train) + len(s.val) + len(s.test), [len(v) for v in tests.values()]
+    (40, 'F y3', 'F y4', 40, [2, 2])
+    """
+    from . import train
+
+    trajs, y, missions, parts, tests = [], [], [], ([], [], []), {}
+    for case, (runs, labels, mission) in cases.items():
+        s = train.split(runs, labels, tc.seed, tc.val_fraction, tc.test_fraction)
+        at = len(trajs)
+        for part, idx in zip(parts, (s.train, s.val, s.test), strict=True):
+            part.extend(at + i for i in idx)
+        tests[case] = [at + i for i in s.test]
+        trajs += runs
+        y += labels
+        missions += [mission] * len(runs)
+    return trajs, y, missions, train.Split(*(tuple(p) for p in parts)), tests
+
+
 def conditioned(params: Params, datasets_dir: str | Path) -> dict[str, Any]:
     """One mission-conditioned detector trained on every case's training split (at most
     ``beyond.conditioned_epochs`` epochs); its test metrics per case (the per-case models'
@@ -56,19 +85,10 @@ def conditioned(params: Params, datasets_dir: str | Path) -> dict[str, Any]:
     from . import train
     from .generate import generate
 
-    trajs, y, missions, parts, tests = [], [], [], ([], [], []), {}
-    for case in params.cases.names:
-        data = trajlog.read_dataset(Path(datasets_dir) / case)
-        s = train.split(data.trajectories, data.y, params.train.seed, params.train.val_fraction,
-                        params.train.test_fraction)
-        at = len(trajs)
-        for part, idx in zip(parts, (s.train, s.val, s.test), strict=True):
-            part.extend(at + i for i in idx)
-        tests[case] = [at + i for i in s.test]
-        trajs += data.trajectories
-        y += data.y
-        missions += [data.meta["missions"]["normal"]] * len(data.trajectories)
-    split = train.Split(*(tuple(p) for p in parts))
+    datasets = {c: trajlog.read_dataset(Path(datasets_dir) / c) for c in params.cases.names}
+    trajs, y, missions, split, tests = pooled(
+        {c: (d.trajectories, d.y, d.meta["missions"]["normal"]) for c, d in datasets.items()},
+        params.train)
     tc = dataclasses.replace(params.train, epochs=params.beyond.conditioned_epochs)
     result = cond.fit(trajs, y, missions, split, params.model, tc)
     per_case = {}

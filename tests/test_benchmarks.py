@@ -86,3 +86,31 @@ def test_fit_cost_counts_epochs_and_the_final_validation(runs):
     assert one["flops"] == pytest.approx(f_tr + 2 * f_va)
     assert three["flops"] - one["flops"] == pytest.approx(2 * (f_tr + f_va))
     assert one["tokens"] == sum(lengths[i] for i in s.train)
+
+
+def test_read_metrics_names_the_file_and_key(tmp_path):
+    """Every metrics file is read before any work; a missing file, bad JSON or a missing key is an
+    error naming the file (and the key)."""
+    import json
+    import shutil
+
+    from nwnlib import pipeline
+
+    root = Path(__file__).resolve().parents[1]
+    params = pipeline.load(root / "params.yaml", "full")
+    with pytest.raises(ValueError, match=r"none/train_forbidden_zone\.json: cannot read"):
+        bench_pipeline.read_metrics(tmp_path / "none", params)
+    metrics = tmp_path / "metrics"
+    shutil.copytree(root / "figures" / "metrics", metrics)
+    assert set(bench_pipeline.read_metrics(metrics, params)) >= {
+        "train_low_level.json", "ablation_increased_heads.json", "ablation_layers_1.json",
+        "published.json", "beyond.json"}
+    (metrics / "ablation_raw.json").write_text("{not json")
+    with pytest.raises(ValueError, match=r"ablation_raw\.json: cannot read the pipeline's metrics"):
+        bench_pipeline.read_metrics(metrics, params)
+    shutil.copy(root / "figures" / "metrics" / "ablation_raw.json", metrics / "ablation_raw.json")
+    beyond = json.loads((metrics / "beyond.json").read_text())
+    del beyond["conditioned"]
+    (metrics / "beyond.json").write_text(json.dumps(beyond))
+    with pytest.raises(ValueError, match=r"beyond\.json: no key 'conditioned'"):
+        bench_pipeline.read_metrics(metrics, params)
