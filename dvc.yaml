@@ -346,10 +346,29 @@ stages:
       mkdir -p build/notebooks &&
       papermill -k python3 --cwd notebooks --no-progress-bar
       notebooks/08_report_tables.ipynb build/notebooks/08_report_tables.ipynb
-      -p scale ${scale} -p figures_dir ../figures
+      -p scale ${scale} -p figures_dir ../figures -p build_dir ../build
     deps:
       - notebooks/08_report_tables.ipynb
       - nwnlib/report.py
+      - nwnlib/pipeline.py
+      - nwnlib/train.py
+      - nwnlib/model.py
+      - nwnlib/encoding.py
+      - nwnlib/detector_params.py
+      - build/models/forbidden_zone.pt
+      - build/models/sequentiality.pt
+      - build/models/mutual_exclusion.pt
+      - build/models/conditional_access.pt
+      - build/models/simultaneity.pt
+      - build/models/recurrency.pt
+      - build/models/low_level.pt
+      - build/datasets/forbidden_zone
+      - build/datasets/sequentiality
+      - build/datasets/mutual_exclusion
+      - build/datasets/conditional_access
+      - build/datasets/simultaneity
+      - build/datasets/recurrency
+      - build/datasets/low_level
       - figures/metrics/train_forbidden_zone.json
       - figures/metrics/train_sequentiality.json
       - figures/metrics/train_mutual_exclusion.json
@@ -383,6 +402,10 @@ stages:
       - figures/layers.md:
           cache: false
       - figures/layers.csv:
+          cache: false
+      - figures/errors.md:
+          cache: false
+      - figures/errors.csv:
           cache: false
     metrics:
       - figures/metrics/ablation.json:

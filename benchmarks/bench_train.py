@@ -639,7 +639,7 @@ def main() -> None:
     ap.add_argument("--peak-repeat", type=int, default=5, help="best of PEAK_REPEAT matmuls")
     ap.add_argument("--epochs-timed", type=int, default=3, help="epochs timed in section 2 (best one counts)")
     ap.add_argument("--train-cases", default="forbidden_zone,simultaneity", help="cases of section 3")
-    ap.add_argument("--predict-repeat", type=int, default=3, help="best of PREDICT_REPEAT in section 4")
+    ap.add_argument("--predict-repeat", type=int, default=10, help="best of PREDICT_REPEAT in section 4")
     ap.add_argument("--bs1-steps", type=int, default=300,
                     help="batch-size-1 steps timed in section 5 (0: the full epoch)")
     ap.add_argument("--top-ops", type=int, default=15, help="rows of the operator table in section 6")

@@ -31,7 +31,7 @@ from .env import Environment
 from .env import load as load_env
 
 __all__ = ["PROFILES", "ablation_run", "generate_case", "load", "load_tables", "lowlevel_tables",
-           "monitor_scores", "published", "train_case"]
+           "monitor_scores", "published", "test_predictions", "train_case"]
 
 PROFILES = ("nominal", "slow", "fast")  # the duration tables of the lowlevel stage
 
@@ -175,6 +175,31 @@ def train_case(params: Params, case: str, data_dir: str | Path, model_path: str 
             "history": result.history,
             "test_scores": {"y": [int(v) for v in y_test],
                             "p": [round(float(v), 6) for v in p_test]}}
+
+
+def test_predictions(model_path: str | Path, data_dir: str | Path
+                     ) -> tuple[trajlog.Dataset, list[int], np.ndarray, float]:
+    """The test split of a :func:`train_case` checkpoint predicted again: the dataset, the test
+    indices, the scores and the threshold. The checkpoint must come from this dataset (its hash)
+    and the predictions must give the confusion counts it recorded."""
+    from . import train
+
+    model, vocab, threshold, ck = train.load_checkpoint(model_path)
+    extra = ck["extra"]
+    data = trajlog.read_dataset(data_dir)
+    if extra.get("dataset_hash") != train.dataset_hash(data.trajectories):
+        raise ValueError(f"{model_path}: trained on another dataset than {data_dir} (dataset hash "
+                         f"{extra.get('dataset_hash')!r}, the directory's "
+                         f"{train.dataset_hash(data.trajectories)!r})")
+    idx = [int(i) for i in extra["test_indices"]]
+    p = train.predict(model, [data.trajectories[i] for i in idx], vocab)
+    got = train.metrics([data.y[i] for i in idx], p, threshold)
+    counts = ("tp", "fp", "fn", "tn")
+    if any(got[k] != extra["test_metrics"][k] for k in counts):
+        raise ValueError(f"{model_path}: predicting its test split again gives "
+                         f"{ {k: got[k] for k in counts} }, the checkpoint recorded "
+                         f"{ {k: extra['test_metrics'][k] for k in counts} }")
+    return data, idx, p, threshold
 
 
 # -- ablation ----------------------------------------------------------------------------------

@@ -18,8 +18,9 @@ from typing import Any
 
 from .trajlog import write_text_atomic
 
-__all__ = ["ABLATION_NAMES", "LAYERS_COLUMNS", "METRICS", "PAPER_TABLE1", "PAPER_TABLE2", "layers_table",
-           "readme_sync", "table1", "table2", "to_csv", "to_markdown", "write_table"]
+__all__ = ["ABLATION_NAMES", "ERRORS_COLUMNS", "LAYERS_COLUMNS", "METRICS", "PAPER_TABLE1",
+           "PAPER_TABLE2", "errors_by_variant", "layers_table", "readme_sync", "table1", "table2",
+           "to_csv", "to_markdown", "write_table"]
 
 METRICS = ("accuracy", "precision", "recall", "f1")
 
@@ -108,6 +109,33 @@ def layers_table(runs: Sequence[Mapping[str, Any]]) -> tuple[list[dict[str, Any]
     chosen = min(rows, key=lambda r: (r["val_loss"], r["layers"]))["layers"]
     return [{**{k: r[k] for k in LAYERS_COLUMNS[:-1]}, "chosen": "yes" if r["layers"] == chosen else ""}
             for r in rows], chosen
+
+
+ERRORS_COLUMNS = ("case", "variant", "label", "n", "wrong", "error_rate")
+
+
+def errors_by_variant(case: str, variants: Sequence[str], y: Sequence[int],
+                      predicted: Sequence[int]) -> list[dict[str, Any]]:
+    """The test errors of one case's detector by the generator's kind of run (``labels.csv``'s
+    ``variant``: ``normal``, runs of the normal mission; ``relabelled``, runs of the spurious
+    mission that satisfy the normal one, labelled normal; ``spurious``; low_level's anomaly
+    variants), normal kinds first, then by name.
+
+    >>> rows = errors_by_variant("simultaneity", ["normal", "relabelled", "spurious", "relabelled"],
+    ...                          [0, 0, 1, 0], [0, 1, 1, 1])
+    >>> [(r["variant"], r["n"], r["wrong"], r["error_rate"]) for r in rows]
+    [('normal', 1, 0, 0.0), ('relabelled', 2, 2, 1.0), ('spurious', 1, 0, 0.0)]
+    """
+    if not len(variants) == len(y) == len(predicted):
+        raise ValueError(f"errors_by_variant({case!r}): {len(variants)} variants, {len(y)} labels "
+                         f"and {len(predicted)} predictions")
+    counts: dict[tuple[int, str], list[int]] = {}
+    for v, label, pred in zip(variants, y, predicted, strict=True):
+        c = counts.setdefault((int(label), str(v)), [0, 0])
+        c[0] += 1
+        c[1] += int(int(pred) != int(label))
+    return [{"case": case, "variant": v, "label": label, "n": n, "wrong": wrong,
+             "error_rate": wrong / n} for (label, v), (n, wrong) in sorted(counts.items())]
 
 
 def _cell(v: Any) -> str:

@@ -9,7 +9,10 @@ on the same validation and test runs, so the sizes differ only in the training d
 line per size on stdout, and all of them in ``--out`` (written atomically).
 
     python scripts/learning_curve.py --case sequentiality [--n 8000] [--sizes 1600,3200,6400]
-        [--tables build/lowlevel] [--data DIR] [--scale full|smoke] [--out FILE]
+        [--layers 2,4] [--tables build/lowlevel] [--data DIR] [--scale full|smoke] [--out FILE]
+
+``--layers`` trains every size with each number of encoder layers L (default: ``params.yaml``'s),
+so depth and data can be told apart.
 
 ``--data DIR`` keeps the generated dataset there (and reuses it when it exists).
 """
@@ -51,6 +54,7 @@ def main(argv=None) -> int:
     ap.add_argument("--case", required=True)
     ap.add_argument("--n", type=int, default=8000, help="runs generated (half normal)")
     ap.add_argument("--sizes", default="1600,3200,6400", help="training-set sizes, comma-separated")
+    ap.add_argument("--layers", help="numbers of encoder layers, comma-separated (default: params')")
     ap.add_argument("--params", default="params.yaml")
     ap.add_argument("--scale", default="full", choices=["full", "smoke"])
     ap.add_argument("--tables", help="low-level duration tables (the lowlevel stage's build/lowlevel)")
@@ -62,6 +66,12 @@ def main(argv=None) -> int:
     except ValueError:
         raise ValueError(f"--sizes: expected comma-separated integers, got {a.sizes!r}") from None
     p = pipeline.load(a.params, a.scale)
+    try:
+        layers = [int(v) for v in a.layers.split(",")] if a.layers else [p.model.layers]
+    except ValueError:
+        raise ValueError(f"--layers: expected comma-separated integers, got {a.layers!r}") from None
+    if min(layers) < 1:
+        raise ValueError(f"--layers: expected numbers >= 1, got {a.layers!r}")
     p = dataclasses.replace(p, cases=dataclasses.replace(p.cases, n=a.n))
     data_dir = Path(a.data) if a.data else Path(tempfile.mkdtemp(prefix="nwn-curve-"))
     if not (data_dir / "labels.csv").exists():
@@ -77,13 +87,16 @@ def main(argv=None) -> int:
     t, y = data.trajectories, data.y
     s = train.split(t, y, p.train.seed, p.train.val_fraction, p.train.test_fraction)
     rows = []
-    for size, sub in zip(sizes, subsets(s.train, y, sizes, p.seed), strict=True):
+    runs = [(size, sub, L) for size, sub in zip(sizes, subsets(s.train, y, sizes, p.seed), strict=True)
+            for L in layers]
+    for size, sub, L in runs:
         t0 = time.perf_counter()
-        r = train.fit(t, y, p.model, p.train, data_split=train.Split(sub, s.val, s.test))
+        model = dataclasses.replace(p.model, layers=L)
+        r = train.fit(t, y, model, p.train, data_split=train.Split(sub, s.val, s.test))
         p_test = train.predict(r.model, [t[i] for i in s.test], r.vocab)
         m = train.metrics([y[i] for i in s.test], p_test, r.threshold)
         best = r.history[r.best_epoch - 1]
-        rows.append({"case": a.case, "n": a.n, "n_train": size, "val_n": len(s.val),
+        rows.append({"case": a.case, "n": a.n, "n_train": size, "layers": L, "val_n": len(s.val),
                      "test_n": len(s.test), "best_epoch": r.best_epoch, "epochs": len(r.history),
                      "val_loss": round(best["val_loss"], 4),
                      "test": pipeline._rounded(m),

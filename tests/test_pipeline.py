@@ -227,3 +227,63 @@ def test_report_stage_depends_on_every_ablation_run():
     listed = [d.removeprefix("figures/metrics/ablation_").removesuffix(".json") for d in deps
               if d.startswith("figures/metrics/ablation_")]
     assert listed == list(runs)
+
+
+def test_report_stage_depends_on_every_cases_model_and_dataset():
+    """Notebook 08 predicts each case's test split again (the errors by kind of run): the report
+    stage must list each case's checkpoint and dataset, as it lists its metrics."""
+    from nwnlib.config import load_params
+
+    names = load_params(ROOT / "params.yaml").cases.names
+    deps = yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"]["report"]["deps"]
+    for kind, fmt in (("metrics", "figures/metrics/train_{}.json"), ("models", "build/models/{}.pt"),
+                      ("datasets", "build/datasets/{}")):
+        prefix, suffix = fmt.split("{}")
+        listed = [d.removeprefix(prefix).removesuffix(suffix) for d in deps
+                  if d.startswith(prefix) and d.endswith(suffix)]
+        assert listed == list(names), kind
+
+
+def test_test_predictions_recheck_a_train_case_checkpoint(tmp_path):
+    import dataclasses
+
+    import torch
+
+    from nwnlib import pipeline, report
+    from nwnlib.generate import generate
+    from nwnlib.trajlog import write_dataset
+
+    params = pipeline.load(ROOT / "params.yaml", "smoke")
+    small = dataclasses.replace(params.model, d_model=32, heads=4, ff=64, head_hidden=16)
+    params = dataclasses.replace(params, model=small)
+    d = generate("simultaneity", 40, seed=3)
+    write_dataset(tmp_path / "sim", d.trajectories, d.labels, d.meta)
+    ck_path = tmp_path / "sim.pt"
+    result = pipeline.train_case(params, "simultaneity", tmp_path / "sim", ck_path)
+    data, idx, p, threshold = pipeline.test_predictions(ck_path, tmp_path / "sim")
+    assert [data.y[i] for i in idx] == result["test_scores"]["y"]
+    assert [round(float(v), 6) for v in p] == result["test_scores"]["p"]    # the same scores
+    assert threshold == pytest.approx(result["threshold"], abs=1e-4)
+    rows = report.errors_by_variant("simultaneity", [data.labels["variant"].iloc[i] for i in idx],
+                                    [data.y[i] for i in idx], [int(v >= threshold) for v in p])
+    m = result["model"]
+    assert sum(r["n"] for r in rows) == m["n"]
+    assert sum(r["wrong"] for r in rows) == m["fp"] + m["fn"]
+    assert sum(r["wrong"] for r in rows if r["label"] == 0) == m["fp"]
+
+    other = generate("simultaneity", 40, seed=4)                      # another dataset
+    write_dataset(tmp_path / "other", other.trajectories, other.labels, other.meta)
+    with pytest.raises(ValueError, match="trained on another dataset than .*other"):
+        pipeline.test_predictions(ck_path, tmp_path / "other")
+    ck = torch.load(ck_path, weights_only=True)                      # counts it did not record
+    ck["extra"]["test_metrics"]["tp"] += 1
+    torch.save(ck, tmp_path / "tampered.pt")
+    with pytest.raises(ValueError, match="predicting its test split again gives"):
+        pipeline.test_predictions(tmp_path / "tampered.pt", tmp_path / "sim")
+
+
+def test_errors_by_variant_needs_one_prediction_per_run():
+    from nwnlib import report
+
+    with pytest.raises(ValueError, match="2 variants, 2 labels and 1 predictions"):
+        report.errors_by_variant("x", ["normal", "spurious"], [0, 1], [0])

@@ -72,3 +72,28 @@ def test_learning_curve_runs_end_to_end(tmp_path, capsys):
     assert [{**r, "seconds": 0} for r in again] == [{**r, "seconds": 0} for r in rows]  # seeded
     with pytest.raises(ValueError, match="holds 60 runs, --n is 80"):
         lc.main([*args[:3], "80", *args[4:]])
+
+
+def test_learning_curve_trains_each_size_with_each_number_of_layers(tmp_path, capsys):
+    data = tmp_path / "data"
+    base = ["--case", "forbidden_zone", "--n", "60", "--sizes", "16", "--scale", "smoke",
+            "--params", str(ROOT / "params.yaml"), "--data", str(data)]
+    assert lc.main([*base, "--layers", "1,2"]) == 0
+    rows = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert [(r["n_train"], r["layers"]) for r in rows] == [(16, 1), (16, 2)]
+    assert rows[0]["val_loss"] != rows[1]["val_loss"]          # the depth reached the model
+    assert lc.main(base) == 0                                  # default: params.yaml's L = 2
+    (default,) = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert default["layers"] == 2
+    assert {**default, "seconds": 0} == {**rows[1], "seconds": 0}
+
+
+@pytest.mark.parametrize("layers, message", [
+    ("2,x", r"--layers: expected comma-separated integers, got '2,x'"),
+    ("0", r"--layers: expected numbers >= 1, got '0'"),
+])
+def test_learning_curve_names_a_malformed_layers_flag(tmp_path, layers, message):
+    with pytest.raises(ValueError, match=message):
+        lc.main(["--case", "forbidden_zone", "--n", "60", "--layers", layers, "--scale", "smoke",
+                 "--params", str(ROOT / "params.yaml"), "--data", str(tmp_path / "d")])
+    assert not (tmp_path / "d").exists()
