@@ -186,11 +186,14 @@ def test_predictions(model_path: str | Path, data_dir: str | Path
 
     model, vocab, threshold, ck = train.load_checkpoint(model_path)
     extra = ck["extra"]
+    missing = [k for k in ("dataset_hash", "test_indices", "test_metrics") if k not in extra]
+    if missing:
+        raise ValueError(f"{model_path}: not a train stage checkpoint (no {', '.join(missing)})")
     data = trajlog.read_dataset(data_dir)
-    if extra.get("dataset_hash") != train.dataset_hash(data.trajectories):
+    digest = train.dataset_hash(data.trajectories)
+    if extra["dataset_hash"] != digest:
         raise ValueError(f"{model_path}: trained on another dataset than {data_dir} (dataset hash "
-                         f"{extra.get('dataset_hash')!r}, the directory's "
-                         f"{train.dataset_hash(data.trajectories)!r})")
+                         f"{extra['dataset_hash']!r}, the directory's {digest!r})")
     idx = [int(i) for i in extra["test_indices"]]
     p = train.predict(model, [data.trajectories[i] for i in idx], vocab)
     got = train.metrics([data.y[i] for i in idx], p, threshold)

@@ -280,6 +280,10 @@ def test_test_predictions_recheck_a_train_case_checkpoint(tmp_path):
     torch.save(ck, tmp_path / "tampered.pt")
     with pytest.raises(ValueError, match="predicting its test split again gives"):
         pipeline.test_predictions(tmp_path / "tampered.pt", tmp_path / "sim")
+    del ck["extra"]["test_indices"]          # saved by train.save_checkpoint without the split
+    torch.save(ck, tmp_path / "cli.pt")
+    with pytest.raises(ValueError, match="cli.pt: not a train stage checkpoint .no test_indices"):
+        pipeline.test_predictions(tmp_path / "cli.pt", tmp_path / "sim")
 
 
 def test_errors_by_variant_needs_one_prediction_per_run():
