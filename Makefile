@@ -71,7 +71,7 @@ clean-notebooks: setup
 
 # Copy the committed tables (figures/NAME.md) into the README's <!-- table:NAME --> blocks.
 readme-tables: setup
-	$(PY) -c 'from nwnlib.report import readme_sync; print("refreshed:", readme_sync("README.md", "figures") or "nothing")'
+	$(PY) -c 'from nwnlib.experiments.report import readme_sync; print("refreshed:", readme_sync("README.md", "figures") or "nothing")'
 
 clean:
 	rm -rf build .pytest_cache .ruff_cache .hypothesis

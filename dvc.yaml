@@ -11,13 +11,14 @@ stages:
       -p figures_dir ../figures
     deps:
       - notebooks/01_model_mission.ipynb
-      - nwnlib/env.py
-      - nwnlib/plots.py
+      - nwnlib/core/env.py
+      - nwnlib/experiments/plots.py
       - nwnlib/environments/shopping_mall.yaml
       - nwnlib/ltl
-      - nwnlib/petri.py
-      - nwnlib/nwn.py
-      - nwnlib/cases.py
+      - nwnlib/core/petri.py
+      - nwnlib/core/nwn.py
+      - nwnlib/core/guidance.py
+      - nwnlib/data/cases.py
     params:
       - scale
       - seed
@@ -45,11 +46,11 @@ stages:
     deps:
       - notebooks/03_simulate_lowlevel.ipynb
       - nwnlib/lowlevel
-      - nwnlib/durations.py
-      - nwnlib/env.py
+      - nwnlib/data/durations.py
+      - nwnlib/core/env.py
       - nwnlib/environments/shopping_mall.yaml
-      - nwnlib/pipeline.py
-      - nwnlib/plots.py
+      - nwnlib/experiments/pipeline.py
+      - nwnlib/experiments/plots.py
     params:
       - scale
       - seed
@@ -82,16 +83,17 @@ stages:
       deps:
         - notebooks/02_generate_datasets.ipynb
         - build/lowlevel
-        - nwnlib/generate.py
-        - nwnlib/nwn.py
-        - nwnlib/petri.py
+        - nwnlib/data/generate.py
+        - nwnlib/core/nwn.py
+        - nwnlib/core/guidance.py
+        - nwnlib/core/petri.py
         - nwnlib/ltl
-        - nwnlib/cases.py
-        - nwnlib/env.py
+        - nwnlib/data/cases.py
+        - nwnlib/core/env.py
         - nwnlib/environments/shopping_mall.yaml
-        - nwnlib/trajlog.py
-        - nwnlib/durations.py
-        - nwnlib/pipeline.py
+        - nwnlib/data/trajlog.py
+        - nwnlib/data/durations.py
+        - nwnlib/experiments/pipeline.py
       params:
         - scale
         - seed
@@ -120,15 +122,15 @@ stages:
       deps:
         - notebooks/04_train_detectors.ipynb
         - build/datasets/${item}
-        - nwnlib/encoding.py
-        - nwnlib/model.py
-        - nwnlib/train.py
-        - nwnlib/detector_params.py
-        - nwnlib/baselines.py
+        - nwnlib/detect/encoding.py
+        - nwnlib/detect/model.py
+        - nwnlib/detect/train.py
+        - nwnlib/detect/detector_params.py
+        - nwnlib/detect/baselines.py
         - nwnlib/ltl
-        - nwnlib/pipeline.py
-        - nwnlib/report.py
-        - nwnlib/plots.py
+        - nwnlib/experiments/pipeline.py
+        - nwnlib/experiments/report.py
+        - nwnlib/experiments/plots.py
       params:
         - scale
         - seed
@@ -163,11 +165,11 @@ stages:
         - notebooks/05_ablate_embeddings.ipynb
         - build/datasets/${ablation.case}
         - figures/metrics/train_${ablation.case}.json
-        - nwnlib/encoding.py
-        - nwnlib/model.py
-        - nwnlib/train.py
-        - nwnlib/detector_params.py
-        - nwnlib/pipeline.py
+        - nwnlib/detect/encoding.py
+        - nwnlib/detect/model.py
+        - nwnlib/detect/train.py
+        - nwnlib/detect/detector_params.py
+        - nwnlib/experiments/pipeline.py
       params:
         - scale
         - seed
@@ -197,11 +199,11 @@ stages:
         - notebooks/05_ablate_embeddings.ipynb
         - build/datasets/${ablation.case}
         - figures/metrics/train_${ablation.case}.json
-        - nwnlib/encoding.py
-        - nwnlib/model.py
-        - nwnlib/train.py
-        - nwnlib/detector_params.py
-        - nwnlib/pipeline.py
+        - nwnlib/detect/encoding.py
+        - nwnlib/detect/model.py
+        - nwnlib/detect/train.py
+        - nwnlib/detect/detector_params.py
+        - nwnlib/experiments/pipeline.py
       params:
         - scale
         - seed
@@ -227,15 +229,16 @@ stages:
       -p scale ${scale} -p root .. -p figures_dir ../figures
     deps:
       - notebooks/06_compare_published_data.ipynb
-      - nwnlib/authors.py
-      - nwnlib/replay.py
-      - nwnlib/nwn.py
-      - nwnlib/encoding.py
-      - nwnlib/model.py
-      - nwnlib/train.py
-      - nwnlib/detector_params.py
-      - nwnlib/pipeline.py
-      - nwnlib/report.py
+      - nwnlib/data/authors.py
+      - nwnlib/data/replay.py
+      - nwnlib/core/nwn.py
+      - nwnlib/core/guidance.py
+      - nwnlib/detect/encoding.py
+      - nwnlib/detect/model.py
+      - nwnlib/detect/train.py
+      - nwnlib/detect/detector_params.py
+      - nwnlib/experiments/pipeline.py
+      - nwnlib/experiments/report.py
     params:
       - scale
       - seed
@@ -286,25 +289,26 @@ stages:
       - figures/metrics/train_simultaneity.json
       - figures/metrics/train_recurrency.json
       - figures/metrics/train_low_level.json
-      - nwnlib/beyond.py
-      - nwnlib/oracle.py
-      - nwnlib/durations.py
-      - nwnlib/conditioned.py
-      - nwnlib/attribution.py
-      - nwnlib/localise.py
-      - nwnlib/generate.py
-      - nwnlib/nwn.py
-      - nwnlib/cases.py
+      - nwnlib/experiments/beyond.py
+      - nwnlib/detect/oracle.py
+      - nwnlib/data/durations.py
+      - nwnlib/detect/conditioned.py
+      - nwnlib/detect/attribution.py
+      - nwnlib/detect/localise.py
+      - nwnlib/data/generate.py
+      - nwnlib/core/nwn.py
+      - nwnlib/core/guidance.py
+      - nwnlib/data/cases.py
       - nwnlib/ltl
-      - nwnlib/env.py
+      - nwnlib/core/env.py
       - nwnlib/environments/shopping_mall.yaml
       - nwnlib/environments/office_floor.yaml
-      - nwnlib/encoding.py
-      - nwnlib/model.py
-      - nwnlib/train.py
-      - nwnlib/detector_params.py
-      - nwnlib/pipeline.py
-      - nwnlib/plots.py
+      - nwnlib/detect/encoding.py
+      - nwnlib/detect/model.py
+      - nwnlib/detect/train.py
+      - nwnlib/detect/detector_params.py
+      - nwnlib/experiments/pipeline.py
+      - nwnlib/experiments/plots.py
     params:
       - scale
       - seed
@@ -349,12 +353,12 @@ stages:
       -p scale ${scale} -p figures_dir ../figures -p build_dir ../build
     deps:
       - notebooks/08_report_tables.ipynb
-      - nwnlib/report.py
-      - nwnlib/pipeline.py
-      - nwnlib/train.py
-      - nwnlib/model.py
-      - nwnlib/encoding.py
-      - nwnlib/detector_params.py
+      - nwnlib/experiments/report.py
+      - nwnlib/experiments/pipeline.py
+      - nwnlib/detect/train.py
+      - nwnlib/detect/model.py
+      - nwnlib/detect/encoding.py
+      - nwnlib/detect/detector_params.py
       - build/models/forbidden_zone.pt
       - build/models/sequentiality.pt
       - build/models/mutual_exclusion.pt

@@ -1,10 +1,10 @@
-# The pipeline's parameters, one section per stage (DESIGN.md §9). nwnlib.config.load_params checks
+# The pipeline's parameters, one section per stage (DESIGN.md §9). nwnlib.experiments.config.load_params checks
 # every key: an unknown key or a wrong type is an error naming it.
 scale: full          # full: the paper's sizes; smoke: the same graph at toy scale (tests, CI)
 seed: 0              # root of every random choice in the pipeline
 environment:
   name: shopping_mall  # a shipped environment (nwnlib/environments) or a YAML path
-generator:             # nwnlib.generate.GeneratorParams
+generator:             # nwnlib.data.generate.GeneratorParams
   semantics: post      # post (intended) | renew (the authors' Renew nets)
   max_steps: 200       # a run reaching it is counted, never written
   noise_std: 0.1       # multiplicative duration noise N(1, 0.1) on the nominal durations
@@ -42,7 +42,7 @@ lowlevel:              # nwnlib.lowlevel.SimulationParams: VMAS + OMPL RRT* + po
   repeats: 32          # duration-table samples per directed move
   traffic: 3           # other robots moving during each sample
   jitter: 0.01         # m, start-position noise
-model:                 # nwnlib.detector_params.ModelConfig: the paper's detector
+model:                 # nwnlib.detect.detector_params.ModelConfig: the paper's detector
   encoding: learned    # learned | onehot | raw (ablations)
   d_model: 256
   heads: 4
@@ -51,7 +51,7 @@ model:                 # nwnlib.detector_params.ModelConfig: the paper's detecto
   dropout: 0.1
   pool: max            # max | mean (ablation)
   head_hidden: 128
-train:                 # nwnlib.detector_params.TrainConfig
+train:                 # nwnlib.detect.detector_params.TrainConfig
   epochs: 30           # at most; early stopping on the validation loss ends most runs sooner
   batch_size: 64
   lr: 0.0003           # Adam
@@ -62,7 +62,7 @@ train:                 # nwnlib.detector_params.TrainConfig
   threads: 2
   val_fraction: 0.1
   test_fraction: 0.1
-cases:                 # the seven cases of DESIGN.md §3 (nwnlib.cases), generated and trained on
+cases:                 # the seven cases of DESIGN.md §3 (nwnlib.data.cases), generated and trained on
   names: [forbidden_zone, sequentiality, mutual_exclusion, conditional_access, simultaneity,
           recurrency, low_level]
   n: 2000              # trajectories per case (half normal, half spurious)

@@ -41,10 +41,10 @@ from contextlib import contextmanager
 import yaml
 from _machine import cpu_model, print_totals, table
 
-from nwnlib.cases import CASES, Case
-from nwnlib.env import Environment, from_dict, load, shipped_path
-from nwnlib.generate import GeneratorParams, Run, generate, simulate
-from nwnlib.nwn import SystemNet
+from nwnlib.core.env import Environment, from_dict, load, shipped_path
+from nwnlib.core.nwn import SystemNet
+from nwnlib.data.cases import CASES, Case
+from nwnlib.data.generate import GeneratorParams, Run, generate, simulate
 
 STATUSES = ("accepted", "deadlock", "max_steps")
 MAX_STEPS = GeneratorParams().max_steps

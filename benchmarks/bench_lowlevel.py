@@ -39,7 +39,7 @@ import numpy as np
 import torch
 from _machine import cpu_model, print_totals, table
 
-from nwnlib.env import Environment, load
+from nwnlib.core.env import Environment, load
 from nwnlib.lowlevel import SimulationParams, Simulator, duration_table, profile
 from nwnlib.lowlevel.planner import Planner, path_length
 from nwnlib.lowlevel.simulate import table_batch

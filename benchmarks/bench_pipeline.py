@@ -38,11 +38,11 @@ from _machine import cpu_model, print_totals, table
 from bench_train import FLOP_FORMULA, bench_peak, flops
 
 from nwnlib import conditioned, pipeline, train, trajlog
-from nwnlib.beyond import pooled
-from nwnlib.detector_params import ModelConfig, ablated
-from nwnlib.encoding import Vocabulary
-from nwnlib.generate import generate
-from nwnlib.model import token_width
+from nwnlib.data.generate import generate
+from nwnlib.detect.detector_params import ModelConfig, ablated
+from nwnlib.detect.encoding import Vocabulary
+from nwnlib.detect.model import token_width
+from nwnlib.experiments.beyond import pooled
 
 
 def fit_shapes(cfg: ModelConfig, tc, lengths, split) -> tuple[list, list]:
@@ -95,7 +95,7 @@ def mission_of(d, case: str) -> str:
     """The normal mission of a dataset (its meta.json, or the case registry when regenerated)."""
     if isinstance(d, trajlog.Dataset):
         return d.meta["missions"]["normal"]
-    from nwnlib.cases import CASES
+    from nwnlib.data.cases import CASES
     return CASES[case].normal
 
 

@@ -6,7 +6,7 @@ All timed parts run on ``--threads`` torch threads (default 2, ``torch.set_num_t
 1. The limit: fp32 matmuls in this run, square ``torch.mm`` and ``F.linear`` at the model's shapes
    (best of ``--peak-repeat``), on ``--threads`` and on ``--probe-threads`` threads; the fastest on
    ``--threads`` is the peak every floor below uses.
-2. One epoch of ``nwnlib.train.fit``'s training loop, re-implemented the way ``fit`` does it
+2. One epoch of ``nwnlib.detect.train.fit``'s training loop, re-implemented the way ``fit`` does it
    (same split, vocabulary, seeded ``_batches`` length buckets of ``TrainConfig().batch_size``,
    ``_encoded`` once before the loop, ``use_deterministic_algorithms``, Adam, BCE-with-logits),
    over the 1600 training trajectories of ``generate("forbidden_zone", 2000, 0)``, the paper
@@ -56,10 +56,10 @@ from torch import nn
 from torch.profiler import ProfilerActivity, profile, record_function
 
 from nwnlib import train
-from nwnlib.encoding import Batch, Vocabulary, encode
-from nwnlib.generate import generate
-from nwnlib.model import CONFIGS, Detector, ModelConfig
-from nwnlib.train import TrainConfig
+from nwnlib.data.generate import generate
+from nwnlib.detect.encoding import Batch, Vocabulary, encode
+from nwnlib.detect.model import CONFIGS, Detector, ModelConfig
+from nwnlib.detect.train import TrainConfig
 
 CLK = os.sysconf("SC_CLK_TCK")
 CASE = "forbidden_zone"

@@ -1,6 +1,6 @@
 """Benchmark: parse the authors' 16 ShoppingMall dataset logs (DESIGN.md §5).
 
-Prints actions/s of ``nwnlib.trajlog.read`` and of a naive reader run in the same process: one
+Prints actions/s of ``nwnlib.data.trajlog.read`` and of a naive reader run in the same process: one
 ``re.match`` per action building the same ``Action`` objects (what the authors' notebook does),
 and the ratio. Goal: >= 1M actions/s and >= 3x the naive loop. Best of ``--repeat`` runs each.
 
@@ -20,7 +20,7 @@ from pathlib import Path
 from _machine import cpu_model
 
 from nwnlib import trajlog
-from nwnlib.trajlog import Action
+from nwnlib.data.trajlog import Action
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_DATA = ROOT.parent / "shared" / "data" / "authors" / "ShoppingMall"
@@ -76,7 +76,7 @@ def main() -> None:
     gc.enable()
     print(f"machine: {cpu_model()}, {os.cpu_count()} cores, python {platform.python_version()}")
     print(f"files: {len(files)}, trajectories: {n_traj}, actions: {n_actions}")
-    print(f"nwnlib.trajlog.read: {t_ours:.3f} s, {n_actions / t_ours:,.0f} actions/s")
+    print(f"nwnlib.data.trajlog.read: {t_ours:.3f} s, {n_actions / t_ours:,.0f} actions/s")
     print(f"naive re.match loop: {t_naive:.3f} s, {n_actions / t_naive:,.0f} actions/s")
     print(f"naive loop, GC paused: {t_naive_nogc:.3f} s, {n_actions / t_naive_nogc:,.0f} actions/s")
     print(f"ratio: {t_naive / t_ours:.2f}x (vs the GC-paused naive loop: {t_naive_nogc / t_ours:.2f}x)")

@@ -22,16 +22,16 @@ import time
 from pathlib import Path
 
 from nwnlib import ltl, trajlog
-from nwnlib.authors import MISSIONS as KNOWN
-from nwnlib.env import load
-from nwnlib.replay import replay
+from nwnlib.core.env import load
+from nwnlib.data.authors import MISSIONS as KNOWN
+from nwnlib.data.replay import replay
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_DATA = ROOT.parent / "shared" / "data" / "authors" / "ShoppingMall"
 
 PHI = "G(!y7 & !y8 & !y9 & !y10)"
 D4 = "F((y9 | y7) & F(y5 & y6)) & G !y3"
-NORMAL = {f"Dataset{k}": f for k, f in KNOWN.items()}  # nwnlib.authors, NOTES.md
+NORMAL = {f"Dataset{k}": f for k, f in KNOWN.items()}  # nwnlib.data.authors, NOTES.md
 MISSIONS = {  # file: {mission name: formula}, NOTES.md "Missions behind the files"
     "Dataset1": {"normal": NORMAL["Dataset1"], "spurious": "F(y8 & F(y7 & F y5))"},
     "Dataset2": {"normal": NORMAL["Dataset2"],

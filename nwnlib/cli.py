@@ -22,7 +22,7 @@ from . import __version__
 
 
 def _cmd_env(args: argparse.Namespace) -> int:
-    from .env import load
+    from .core.env import load
 
     env = load(args.env)
     if args.json:
@@ -49,7 +49,7 @@ def _cmd_env(args: argparse.Namespace) -> int:
 
 
 def _cmd_log(args: argparse.Namespace) -> int:
-    from . import trajlog
+    from .data import trajlog
 
     n_traj = n_steps = n_actions = 0
     robots: set[int] = set()
@@ -78,7 +78,7 @@ def _cmd_log(args: argparse.Namespace) -> int:
 
 
 def _cmd_cases(args: argparse.Namespace) -> int:
-    from .cases import CASES
+    from .data.cases import CASES
 
     if args.json:
         print(json.dumps({c.name: {"normal": c.normal, "spurious": c.spurious, "kind": c.kind,
@@ -94,8 +94,8 @@ def _cmd_cases(args: argparse.Namespace) -> int:
 def _cmd_generate(args: argparse.Namespace) -> int:
     import dataclasses
 
-    from . import durations
-    from .generate import GeneratorParams, generate
+    from .data import durations
+    from .data.generate import GeneratorParams, generate
 
     params = GeneratorParams()
     changes = {k: v for k, v in (("semantics", args.semantics), ("max_steps", args.max_steps),
@@ -121,9 +121,9 @@ def _cmd_generate(args: argparse.Namespace) -> int:
 
 
 def _cmd_replay(args: argparse.Namespace) -> int:
-    from . import trajlog
-    from .env import load
-    from .replay import replay, to_csv_rows
+    from .core.env import load
+    from .data import trajlog
+    from .data.replay import replay, to_csv_rows
 
     results = replay(load(args.env), args.mission, trajlog.read(args.log), args.semantics,
                      args.strict_end)
@@ -137,7 +137,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
 def _cmd_simulate(args: argparse.Namespace) -> int:
     import dataclasses
 
-    from .env import load
+    from .core.env import load
     from .lowlevel import SimulationParams
 
     env = load(args.env)
@@ -145,7 +145,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     if args.repeats is not None:
         params = dataclasses.replace(params, repeats=args.repeats)
     if args.replay:
-        from . import trajlog
+        from .data import trajlog
         from .lowlevel.render import render_gif
         from .lowlevel.simulate import Simulator
 
@@ -171,7 +171,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         return 0
     if not args.out:
         raise ValueError("nwn simulate: give --out TABLE (a duration table) or --replay LOG")
-    from . import durations
+    from .data import durations
     from .lowlevel.simulate import duration_table
 
     table = duration_table(env, params, args.seed, args.profile, progress=not args.quiet)
@@ -182,7 +182,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def _model_config(spec: str | None):
-    from .model import CONFIGS, ModelConfig
+    from .detect.model import CONFIGS, ModelConfig
 
     if spec is None:
         return CONFIGS["paper"]
@@ -190,7 +190,7 @@ def _model_config(spec: str | None):
         return CONFIGS[spec]
     import yaml
 
-    from .config import from_mapping
+    from .experiments.config import from_mapping
 
     try:
         with open(spec, encoding="utf-8") as fh:
@@ -206,7 +206,8 @@ def _model_config(spec: str | None):
 def _cmd_train(args: argparse.Namespace) -> int:
     import dataclasses
 
-    from . import train, trajlog
+    from .data import trajlog
+    from .detect import train
 
     data = trajlog.read_dataset(args.data)
     tc = train.TrainConfig(seed=args.seed)
@@ -229,7 +230,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
-    from . import train, trajlog
+    from .data import trajlog
+    from .detect import train
 
     model, vocab, threshold, ck = train.load_checkpoint(args.model)
     data = trajlog.read_dataset(args.data)
@@ -245,7 +247,8 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
 
 
 def _cmd_detect(args: argparse.Namespace) -> int:
-    from . import train, trajlog
+    from .data import trajlog
+    from .detect import train
 
     model, vocab, threshold, _ = train.load_checkpoint(args.model)
     trajs = trajlog.read(args.log)
@@ -255,7 +258,7 @@ def _cmd_detect(args: argparse.Namespace) -> int:
         for i, s in enumerate(p):
             print(f"{i},{s:.6f},{int(s >= threshold)}")
         return 0
-    from .attribution import explain
+    from .detect.attribution import explain
 
     flagged = [i for i, s in enumerate(p) if s >= threshold]
     blame = dict(zip(flagged, explain(model, [trajs[i] for i in flagged], vocab), strict=True))
@@ -267,7 +270,7 @@ def _cmd_detect(args: argparse.Namespace) -> int:
 
 
 def _cmd_authors_dataset(args: argparse.Namespace) -> int:
-    from . import authors
+    from .data import authors
 
     if (args.preset is None) == (args.segments is None):
         raise ValueError("give exactly one of --preset NAME and --segments A:B=L,...")
@@ -278,7 +281,7 @@ def _cmd_authors_dataset(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from .detector_params import TrainConfig
+    from .detect.detector_params import TrainConfig
 
     parser = argparse.ArgumentParser(
         prog="nwn",

@@ -78,7 +78,7 @@ def main(argv=None) -> int:
         if a.tables:
             pipeline.generate_case(p, a.case, a.tables, data_dir)
         else:
-            from nwnlib.generate import generate
+            from nwnlib.data.generate import generate
 
             generate(a.case, a.n, p.seed, p.environment.name, p.generator).write(data_dir)
     data = trajlog.read_dataset(data_dir)

@@ -12,10 +12,10 @@ import pytest
 from torch.utils.flop_counter import FlopCounterMode
 
 from nwnlib import train
-from nwnlib.detector_params import ModelConfig, TrainConfig, ablated
-from nwnlib.encoding import Vocabulary, encode
-from nwnlib.generate import generate
-from nwnlib.model import Detector, token_width
+from nwnlib.data.generate import generate
+from nwnlib.detect.detector_params import ModelConfig, TrainConfig, ablated
+from nwnlib.detect.encoding import Vocabulary, encode
+from nwnlib.detect.model import Detector, token_width
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 import bench_pipeline  # noqa: E402

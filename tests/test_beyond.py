@@ -18,17 +18,17 @@ from hypothesis import strategies as st
 from nwnlib import conditioned as cond
 from nwnlib import ltl
 from nwnlib import train as tr
-from nwnlib.attribution import explain, token_attributions
-from nwnlib.baselines import monitor_predict
-from nwnlib.beyond import HELD_OUT, timing_statistic
-from nwnlib.cases import CASES
 from nwnlib.cli import main
-from nwnlib.encoding import Vocabulary, encode
-from nwnlib.env import load as load_env
-from nwnlib.generate import generate
-from nwnlib.localise import Blame, monitor_blame, step_observation
-from nwnlib.model import Detector, ModelConfig
-from nwnlib.trajlog import Action, dumps, loads, observations
+from nwnlib.core.env import load as load_env
+from nwnlib.data.cases import CASES
+from nwnlib.data.generate import generate
+from nwnlib.data.trajlog import Action, dumps, loads, observations
+from nwnlib.detect.attribution import explain, token_attributions
+from nwnlib.detect.baselines import monitor_predict
+from nwnlib.detect.encoding import Vocabulary, encode
+from nwnlib.detect.localise import Blame, monitor_blame, step_observation
+from nwnlib.detect.model import Detector, ModelConfig
+from nwnlib.experiments.beyond import HELD_OUT, timing_statistic
 
 MALL = load_env("shopping_mall")
 START = {r.id: MALL.labels(r.start) for r in MALL.robots}       # every robot at p9 {y4}
@@ -316,7 +316,7 @@ def test_timing_statistic_by_hand():
 
 def test_robot_timing_on_a_generated_low_level_dataset(tmp_path):
     from nwnlib import durations, pipeline, trajlog
-    from nwnlib.beyond import robot_timing
+    from nwnlib.experiments.beyond import robot_timing
 
     params = pipeline.load(scale="smoke")
     d = generate("low_level", 200, seed=5)
@@ -342,11 +342,11 @@ def test_robot_timing_on_a_generated_low_level_dataset(tmp_path):
         robot_timing(params, tmp_path / "ll", tmp_path / "o.pt", tmp_path / "tables")
 
 
-# -- the likelihood-ratio reference (nwnlib.oracle) ----------------------------------------------
+# -- the likelihood-ratio reference (nwnlib.detect.oracle) ----------------------------------------------
 def _tables(env, spread=(0.85, 1.0, 1.15), slow=1.6, fast=0.6):
     """Tables for every move of ``env``: nominal samples around its nominal seconds; the slow
     and fast profiles scaled."""
-    from nwnlib.durations import DurationTable, MoveDurations
+    from nwnlib.data.durations import DurationTable, MoveDurations
 
     def table(f):
         return DurationTable.from_moves(
@@ -358,8 +358,8 @@ def _tables(env, spread=(0.85, 1.0, 1.15), slow=1.6, fast=0.6):
 def test_likelihood_ratio_by_hand_against_scipy():
     from scipy.stats import norm
 
-    from nwnlib.durations import DurationTable, MoveDurations
-    from nwnlib.oracle import LikelihoodRatio
+    from nwnlib.data.durations import DurationTable, MoveDurations
+    from nwnlib.detect.oracle import LikelihoodRatio
 
     def table(xs):
         return DurationTable.from_moves([MoveDurations.of(9, 6, xs), MoveDurations.of(6, 3, xs)])
@@ -389,7 +389,7 @@ def test_likelihood_ratio_by_hand_against_scipy():
 
 
 def test_likelihood_ratio_errors():
-    from nwnlib.oracle import LikelihoodRatio
+    from nwnlib.detect.oracle import LikelihoodRatio
 
     tables = _tables(load_env("shopping_mall"))
     with pytest.raises(ValueError, match=r"variants: expected some of .* got \['late'\]"):
@@ -405,8 +405,8 @@ def test_likelihood_ratio_on_a_generated_low_level_dataset(tmp_path):
     """The generator's own capacities: every crowding run is crowded and no normal run is; with
     its tables, the Bayes decision flags slow and fast robots and passes normal runs."""
     from nwnlib import durations, pipeline, trajlog
-    from nwnlib.beyond import robot_timing
-    from nwnlib.oracle import LikelihoodRatio, capacities
+    from nwnlib.detect.oracle import LikelihoodRatio, capacities
+    from nwnlib.experiments.beyond import robot_timing
 
     env = load_env("shopping_mall")
     tables = _tables(env)
@@ -441,7 +441,7 @@ def test_robot_timing_rejects_more_than_one_anomalous_robot(tmp_path):
     import dataclasses
 
     from nwnlib import pipeline
-    from nwnlib.beyond import robot_timing
+    from nwnlib.experiments.beyond import robot_timing
 
     params = pipeline.load(scale="smoke")
     gen = dataclasses.replace(params.generator,

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from nwnlib import env
-from nwnlib.config import ConfigError, Params, from_mapping, load_params
+from nwnlib.experiments.config import ConfigError, Params, from_mapping, load_params
 
 ROOT = Path(__file__).resolve().parents[1]
 

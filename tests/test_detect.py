@@ -24,10 +24,13 @@ from sklearn import metrics as skm
 
 from nwnlib import authors, trajlog
 from nwnlib import train as tr
-from nwnlib.baselines import BagOfTransitions, monitor_predict
-from nwnlib.cases import get as get_case
 from nwnlib.cli import main
-from nwnlib.encoding import (
+from nwnlib.core.env import load as load_env
+from nwnlib.data.cases import get as get_case
+from nwnlib.data.generate import generate
+from nwnlib.data.trajlog import Action, TrajlogError
+from nwnlib.detect.baselines import BagOfTransitions, monitor_predict
+from nwnlib.detect.encoding import (
     EMBED,
     TOKEN_LAYOUT,
     Vocabulary,
@@ -37,10 +40,7 @@ from nwnlib.encoding import (
     token_layout,
     token_width,
 )
-from nwnlib.env import load as load_env
-from nwnlib.generate import generate
-from nwnlib.model import CONFIGS, Detector, ModelConfig
-from nwnlib.trajlog import Action, TrajlogError
+from nwnlib.detect.model import CONFIGS, Detector, ModelConfig
 
 TINY = ModelConfig(d_model=32, heads=2, layers=1, ff=64, head_hidden=16)
 FAST = tr.TrainConfig(epochs=2, threads=1)

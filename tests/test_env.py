@@ -1,4 +1,4 @@
-"""Tests of :mod:`nwnlib.env`: the environment YAML format of DESIGN.md §2.
+"""Tests of :mod:`nwnlib.core.env`: the environment YAML format of DESIGN.md §2.
 
 The ShoppingMall oracle below (labels, moves, durations, goals) is hand-typed from DESIGN.md §2,
 and the walls come from ``tests/data/env/mall_walls.csv`` (a copy of the project's
@@ -19,7 +19,7 @@ import pytest
 import yaml
 
 from nwnlib import env as envmod
-from nwnlib.env import EnvFileError, Environment, Robot, available, from_dict, load, shipped_path
+from nwnlib.core.env import EnvFileError, Environment, Robot, available, from_dict, load, shipped_path
 
 DATA = Path(__file__).parent / "data" / "env"
 

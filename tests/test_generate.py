@@ -1,4 +1,4 @@
-"""The dataset generator (``nwnlib.generate``, DESIGN.md §3-§5): balance, exact labels, replay.
+"""The dataset generator (``nwnlib.data.generate``, DESIGN.md §3-§5): balance, exact labels, replay.
 
 Labels are checked against an observation trace recomputed here from the trajectory and the
 environment alone (robots start at the team start; ``post``: Y = labels of every robot's place
@@ -26,12 +26,12 @@ import yaml
 
 from nwnlib import durations, ltl, trajlog
 from nwnlib import generate as gen
-from nwnlib.cases import CASES, Case
 from nwnlib.cli import main
-from nwnlib.env import EnvFileError, from_dict, load, shipped_path
-from nwnlib.generate import LABEL_COLUMNS, GeneratorParams, LowLevelParams
-from nwnlib.nwn import SystemNet
-from nwnlib.replay import replay
+from nwnlib.core.env import EnvFileError, from_dict, load, shipped_path
+from nwnlib.core.nwn import SystemNet
+from nwnlib.data.cases import CASES, Case
+from nwnlib.data.generate import LABEL_COLUMNS, GeneratorParams, LowLevelParams
+from nwnlib.data.replay import replay
 
 ENV = load("shopping_mall")
 N, SEED = 40, 11

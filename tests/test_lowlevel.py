@@ -25,8 +25,8 @@ from PIL import Image
 
 from nwnlib import durations, trajlog
 from nwnlib.cli import main
-from nwnlib.env import from_dict, load, shipped_path
-from nwnlib.generate import GeneratorParams, generate
+from nwnlib.core.env import from_dict, load, shipped_path
+from nwnlib.data.generate import GeneratorParams, generate
 from nwnlib.lowlevel import SimulationParams, profile
 from nwnlib.lowlevel.planner import Planner, PlanningError, path_length
 from nwnlib.lowlevel.render import render_gif
@@ -145,7 +145,7 @@ def tables(env, sim):
 
 PLAN_SCRIPT = """
 import json, sys
-from nwnlib.env import load
+from nwnlib.core.env import load
 seed, first = int(sys.argv[1]), sys.argv[2:]
 env = load("shopping_mall")
 if first:  # plan as Simulator.execute does: lazily, in the order a trajectory asks

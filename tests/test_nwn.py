@@ -1,4 +1,4 @@
-"""Tests of :mod:`nwnlib.nwn`: robot nets, the spec net, the system net's GEF, guidance, policy.
+"""Tests of :mod:`nwnlib.core.nwn`: robot nets, the spec net, the system net's GEF, guidance, policy.
 
 Oracles are independent of the module under test: the ShoppingMall's moves and durations are
 hand-typed from DESIGN.md §2; the GEF is re-implemented from its definition in DESIGN.md §4
@@ -23,9 +23,9 @@ from hypothesis import strategies as st
 from hypothesis.stateful import RuleBasedStateMachine, invariant, precondition, rule
 
 from nwnlib import cases, ltl, nwn
-from nwnlib.env import from_dict, load, shipped_path
-from nwnlib.nwn import Move, State, SystemNet
-from nwnlib.petri import Marking, NotEnabledError, enabled, fire
+from nwnlib.core.env import from_dict, load, shipped_path
+from nwnlib.core.nwn import Move, State, SystemNet
+from nwnlib.core.petri import Marking, NotEnabledError, enabled, fire
 
 MALL_MOVES = {("p1", "p2"): 5, ("p1", "p3"): 7, ("p2", "p4"): 7, ("p3", "p4"): 8, ("p3", "p5"): 4,
               ("p3", "p6"): 9, ("p4", "p6"): 9, ("p4", "p7"): 4, ("p5", "p6"): 6, ("p5", "p8"): 7,

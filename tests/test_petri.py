@@ -1,4 +1,4 @@
-"""Tests of :mod:`nwnlib.petri`: markings, the token game, net validation and PNML.
+"""Tests of :mod:`nwnlib.core.petri`: markings, the token game, net validation and PNML.
 
 The token game is checked on hand-built nets (expected markings written out by hand), the PNML
 export by a round trip through our reader and by a third-party consumer: pm4py imports the
@@ -16,8 +16,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from nwnlib import ltl, nwn
-from nwnlib.env import load
-from nwnlib.petri import (
+from nwnlib.core.env import load
+from nwnlib.core.petri import (
     Marking,
     NotEnabledError,
     PetriNet,

@@ -19,7 +19,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from nwnlib.cases import CASES
+from nwnlib.data.cases import CASES
 
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
@@ -192,8 +192,8 @@ def test_ablation_run_trains_at_most_ablation_epochs_and_reuses_the_configured_l
     import dataclasses
 
     from nwnlib import pipeline
-    from nwnlib.generate import generate
-    from nwnlib.trajlog import write_dataset
+    from nwnlib.data.generate import generate
+    from nwnlib.data.trajlog import write_dataset
 
     params = pipeline.load(ROOT / "params.yaml", "smoke")
     small = dataclasses.replace(params.model, d_model=32, heads=4, ff=64, head_hidden=16)
@@ -220,7 +220,7 @@ def test_report_stage_depends_on_every_ablation_run():
     """dvc.yaml cannot derive deps from a foreach: the report stage lists the ablation runs' metrics
     by hand, and they must be exactly the runs params.yaml asks for (else Table II reads stale
     or missing files)."""
-    from nwnlib.config import load_params
+    from nwnlib.experiments.config import load_params
 
     runs = load_params(ROOT / "params.yaml").ablation.runs
     deps = yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"]["report"]["deps"]
@@ -232,7 +232,7 @@ def test_report_stage_depends_on_every_ablation_run():
 def test_report_stage_depends_on_every_cases_model_and_dataset():
     """Notebook 08 predicts each case's test split again (the errors by kind of run): the report
     stage must list each case's checkpoint and dataset, as it lists its metrics."""
-    from nwnlib.config import load_params
+    from nwnlib.experiments.config import load_params
 
     names = load_params(ROOT / "params.yaml").cases.names
     deps = yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"]["report"]["deps"]
@@ -250,8 +250,8 @@ def test_test_predictions_recheck_a_train_case_checkpoint(tmp_path):
     import torch
 
     from nwnlib import pipeline, report
-    from nwnlib.generate import generate
-    from nwnlib.trajlog import write_dataset
+    from nwnlib.data.generate import generate
+    from nwnlib.data.trajlog import write_dataset
 
     params = pipeline.load(ROOT / "params.yaml", "smoke")
     small = dataclasses.replace(params.model, d_model=32, heads=4, ff=64, head_hidden=16)

@@ -1,4 +1,4 @@
-"""The replay validator (``nwnlib.replay``) on the authors' published logs and on hand-made ones.
+"""The replay validator (``nwnlib.data.replay``) on the authors' published logs and on hand-made ones.
 
 The samples in ``tests/data/authors/`` are unchanged whole-trajectory excerpts of the authors'
 ShoppingMall files (provenance and sha256 in ``tests/data/README.md``). The missions are the ones
@@ -15,9 +15,9 @@ from pathlib import Path
 import pytest
 
 from nwnlib import ltl, trajlog
-from nwnlib.env import from_dict, load
-from nwnlib.nwn import SystemNet
-from nwnlib.replay import replay, replay_one, to_csv_rows
+from nwnlib.core.env import from_dict, load
+from nwnlib.core.nwn import SystemNet
+from nwnlib.data.replay import replay, replay_one, to_csv_rows
 
 DATA = Path(__file__).parent / "data"
 AUTHORS = DATA / "authors"

@@ -1,4 +1,4 @@
-"""Reports (issue 7): the paper's numbers as transcribed in ``nwnlib.report`` against the
+"""Reports (issue 7): the paper's numbers as transcribed in ``nwnlib.experiments.report`` against the
 paper's LaTeX tables (parsed independently), Table I/II rows and their CSV/Markdown, the README
 blocks copied from the committed tables, and the smoke sizes of ``params.yaml``."""
 
@@ -13,8 +13,8 @@ from pathlib import Path
 import pytest
 
 from nwnlib import report
-from nwnlib.cases import CASES
-from nwnlib.config import ConfigError, Params, from_mapping, load_params, scaled
+from nwnlib.data.cases import CASES
+from nwnlib.experiments.config import ConfigError, Params, from_mapping, load_params, scaled
 
 ROOT = Path(__file__).resolve().parents[1]
 TEX = (Path(__file__).parent / "data" / "paper_tables.tex").read_text()

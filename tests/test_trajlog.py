@@ -1,4 +1,4 @@
-"""Tests of ``nwnlib.trajlog``: the authors' trajectory log and the dataset directory (DESIGN.md §5).
+"""Tests of ``nwnlib.data.trajlog``: the authors' trajectory log and the dataset directory (DESIGN.md §5).
 
 The samples under ``tests/data/authors/`` are unchanged excerpts of the authors' published logs
 (provenance in ``tests/data/README.md``); the full files are read from ``../shared`` when present.
@@ -19,7 +19,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from nwnlib import trajlog
-from nwnlib.trajlog import Action, Duration, TrajlogError
+from nwnlib.data.trajlog import Action, Duration, TrajlogError
 
 DATA = Path(__file__).resolve().parent / "data" / "authors"
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "data" / "authors" / "ShoppingMall"

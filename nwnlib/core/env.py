@@ -51,7 +51,7 @@ __all__ = [
     "shipped_path",
 ]
 
-SHIPPED_DIR = Path(__file__).with_name("environments")
+SHIPPED_DIR = Path(__file__).parents[1] / "environments"  # nwnlib/environments
 _PLACE_RE = re.compile(r"p(0|[1-9][0-9]*)")
 _ROBOT_RE = re.compile(r"r(0|[1-9][0-9]*)")
 _LABEL_RE = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")

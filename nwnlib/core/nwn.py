@@ -19,9 +19,8 @@ under one of two observation semantics (used by generator and monitor alike):
   capacity (sources are not freed).
 
 With ``guided=True`` the GEF also requires that the step lead to a product state (team
-configuration, DFA state) from which ``p_end`` stays reachable (DESIGN.md §4 "Dead ends"); the
-co-reachable set is a backward fixpoint over the configuration graph, computed once per
-(environment, semantics, capacities) and mission. Where the configuration graph exceeds
+configuration, DFA state) from which ``p_end`` stays reachable (DESIGN.md §4 "Dead ends"): the
+co-reachable set of :mod:`nwnlib.core.guidance`. Where the configuration graph exceeds
 ``max_product_edges`` the net falls back to trap avoidance and says so in ``guidance``.
 
 The policy (``SystemNet.sample``) is the randomized backtracking search of DESIGN.md §4: draw k
@@ -37,14 +36,11 @@ import math
 import random
 from collections import Counter
 from collections.abc import Iterator, Mapping, Sequence
-from dataclasses import dataclass
-from functools import lru_cache
 from typing import Literal, NamedTuple
 
-import numpy as np
-
-from . import ltl
+from .. import ltl
 from .env import Environment, Robot
+from .guidance import build as build_guidance
 from .petri import NotEnabledError, PetriNet, Transition
 
 __all__ = ["Move", "SEMANTICS", "State", "Step", "SystemNet", "robot_net", "spec_net", "system_dot"]
@@ -58,7 +54,7 @@ def robot_net(env: Environment, robot: Robot) -> PetriNet:
     """The robot net of ``robot``: its class's places, one transition per directed move (data:
     the duration in seconds, scaled by the class factor), one token at the start place.
 
-    >>> from nwnlib.env import load
+    >>> from nwnlib.core.env import load
     >>> net = robot_net(load("shopping_mall"), load("shopping_mall").robots[0])
     >>> len(net.places), len(net.transitions), net.initial
     (10, 30, {p9: 1})
@@ -119,21 +115,10 @@ class Step(NamedTuple):
     q_to: int
 
 
-@dataclass(frozen=True)
-class _Graph:
-    """The configuration graph: canonical configs, and per config its distinct one-step outcomes
-    (successor config index, observation as a bitmask over the environment's labels)."""
-
-    configs: dict[tuple[int, ...], int]
-    src: np.ndarray   # (E,) config index
-    dst: np.ndarray   # (E,) successor config index
-    mask: np.ndarray  # (E,) label bitmask of the observation
-
-
 class SystemNet:
     """The system net of an environment and a mission (see the module docstring).
 
-    >>> from nwnlib.env import load
+    >>> from nwnlib.core.env import load
     >>> net = SystemNet(load("shopping_mall"), "F(y1 & F(y2 & F y3))")
     >>> s = net.initial_state(); s
     State(places=('p9', 'p9', 'p9', 'p9'), q=0)
@@ -199,7 +184,10 @@ class SystemNet:
         self.guided = False
         self.guidance = "off"
         if guided:
-            self._setup_guidance(max_product_edges)
+            guide, self.guidance = build_guidance(self, max_product_edges)
+            if guide is not None:
+                self._configs, self._good = guide.configs, guide.good
+                self.guided = True
 
     def _edges_from(self, s: int):
         return [(a, g, t) for a, g, t in self.dfa.edges() if a == s]
@@ -210,44 +198,6 @@ class SystemNet:
         if len(self._groups) == 1:
             return tuple(sorted(cfg))
         return tuple(itertools.chain.from_iterable(sorted(cfg[i] for i in g) for g in self._groups))
-
-    def _setup_guidance(self, budget: int) -> None:
-        start = self._canon([self.pidx[p] for p in self.initial_state().places])
-        estimate = estimated_edges(self)
-        if estimate > 4 * budget:
-            self.guidance = (f"off: the configuration graph would have about {estimate:.2g} edges "
-                             f"(budget {budget}); falling back to trap avoidance")
-            return
-        graph = _config_graph(self, start, budget)
-        if graph is None:
-            self.guidance = (f"off: the configuration graph has more than {budget} edges; "
-                             "falling back to trap avoidance")
-            return
-        n_cfg, n_q = len(graph.configs), self.dfa.n_states
-        gbits = {y: i for i, y in enumerate(self.env.label_set)}
-        bit = {p: i for i, p in enumerate(self.dfa.props)}
-        # observation bitmask over env labels -> DFA letter code
-        masks, inverse = np.unique(graph.mask, return_inverse=True)
-        codes = np.array([sum(1 << bit[y] for y, b in gbits.items() if y in bit and (m >> b) & 1)
-                          for m in masks.tolist()], dtype=np.int64)[inverse]  # (E,)
-        table = self.dfa.array
-        good = np.zeros((n_q, n_cfg), dtype=bool)
-        for q in self.accepting:
-            good[q, :] = True
-        nxt = table[:, codes]                                                  # (Q, E)
-        while True:
-            step_good = good[nxt, graph.dst[None, :]]                          # (Q, E)
-            new = good.copy()
-            for q in range(n_q):
-                if q not in self.traps and q not in self.accepting:
-                    new[q] |= np.bincount(graph.src, weights=step_good[q], minlength=n_cfg) > 0
-            if (new == good).all():
-                break
-            good = new
-        self._configs, self._good = graph.configs, good
-        self.guided = True
-        self.guidance = (f"on: {n_cfg} configurations x {n_q} DFA states, {len(graph.src)} "
-                         f"configuration edges; {int(good.sum())} co-reachable product states")
 
     def coreachable(self, state: State) -> bool:
         """Whether ``p_end`` can still be marked from ``state`` (always True when unguided)."""
@@ -329,7 +279,7 @@ class SystemNet:
     def fire(self, state: State, moves: Sequence[Move], guided: bool | None = None,
              check: bool = True) -> tuple[State, Step]:
         """Fire the macro-transition (pure): the next state and the step; raises
-        :class:`~nwnlib.petri.NotEnabledError` naming the reason when the GEF disables it.
+        :class:`~nwnlib.core.petri.NotEnabledError` naming the reason when the GEF disables it.
         ``check=False`` skips the GEF (for moves that :meth:`sample` just drew)."""
         why = self.check(state, moves, guided) if check else None
         if why is not None:
@@ -464,91 +414,3 @@ def system_dot(net: SystemNet, state: State | None = None) -> str:
 
 def _show(moves: Sequence[Move]) -> str:
     return "{" + ", ".join(f"r{m.robot}: {m.source}->{m.target}" for m in moves) + "}"
-
-
-@lru_cache(maxsize=8)
-def _config_graph_cached(gmask: tuple[int, ...], semantics: str, capacity: tuple[int, ...],
-                         nbrs: tuple, groups: tuple, start: tuple[int, ...], budget: int
-                         ) -> _Graph | None:
-    """The configuration graph, cached by everything it depends on (so equal environments loaded
-    twice share it): label masks of the places, semantics, capacities, robot nets, classes."""
-
-    def canon(cfg):
-        if len(groups) == 1:
-            return tuple(sorted(cfg))
-        return tuple(itertools.chain.from_iterable(sorted(cfg[i] for i in g) for g in groups))
-
-    # the canonical config lists robots class by class; map positions back to robot indices
-    order = [i for g in groups for i in g]
-    configs = {start: 0}
-    todo = [start]
-    src, dst, mask = [], [], []
-    edges = 0
-    post = semantics == "post"
-    while todo:
-        cfg = todo.pop()
-        ci = configs[cfg]
-        places = [0] * len(cfg)
-        for pos, r in enumerate(order):
-            places[r] = cfg[pos]
-        occ0 = [0] * len(gmask)
-        for p in places:
-            occ0[p] += 1
-        base = 0
-        if not post:
-            for p in places:
-                base |= gmask[p]
-        options = [(None, *nbrs[r][p]) for r, p in enumerate(places)]
-        seen = set()
-        for combo in itertools.product(*options):
-            edges += 1
-            if edges > budget:
-                return None
-            m = base
-            after = list(places)
-            occ = list(occ0)
-            entering = []
-            for r, d in enumerate(combo):
-                if d is None:
-                    if post:
-                        m |= gmask[places[r]]
-                    continue
-                after[r] = d
-                entering.append(d)
-                m |= gmask[d]
-                occ[d] += 1
-                if post:
-                    occ[places[r]] -= 1
-            if not entering:
-                continue
-            if any(occ[d] > capacity[d] for d in entering):
-                continue
-            key = canon(after)
-            di = configs.get(key)
-            if di is None:
-                di = configs[key] = len(configs)
-                todo.append(key)
-            if (di, m) not in seen:
-                seen.add((di, m))
-                src.append(ci)
-                dst.append(di)
-                mask.append(m)
-    return _Graph(configs, np.asarray(src, dtype=np.int64), np.asarray(dst, dtype=np.int64),
-                  np.asarray(mask, dtype=np.int64))
-
-
-def _config_graph(net: SystemNet, start: tuple[int, ...], budget: int) -> _Graph | None:
-    return _config_graph_cached(net.gmask, net.semantics, net.capacity, net.nbrs, net._groups,
-                                start, budget)
-
-
-def estimated_edges(net: SystemNet) -> float:
-    """A rough size of the configuration graph: multisets of places per robot class times the
-    mean number of move combinations, (1 + mean out-degree)^N."""
-    total = 1.0
-    for group in net._groups:
-        allowed = sum(1 for p in range(len(net.places)) if net.nbrs[group[0]][p]) or 1
-        total *= math.comb(allowed + len(group) - 1, len(group))
-    degrees = [len(d) for r in range(net.n_robots) for d in net.nbrs[r] if d]
-    mean_deg = sum(degrees) / len(degrees) if degrees else 0.0
-    return total * (1 + mean_deg) ** net.n_robots

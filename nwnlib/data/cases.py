@@ -14,7 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from functools import cached_property
 
-from . import ltl
+from .. import ltl
 
 __all__ = ["CASES", "Case", "get"]
 

@@ -34,13 +34,13 @@ from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-from . import __version__, ltl
+from .. import __version__, ltl
+from ..core.env import Environment
+from ..core.env import load as load_env
+from ..core.nwn import SEMANTICS, State, Step, SystemNet
 from .cases import Case
 from .cases import get as get_case
 from .durations import DurationTable
-from .env import Environment
-from .env import load as load_env
-from .nwn import SEMANTICS, State, Step, SystemNet
 from .trajlog import Action, Duration, Trajectory
 
 __all__ = ["Dataset", "GeneratorParams", "LowLevelParams", "Run", "generate", "simulate"]
@@ -234,116 +234,147 @@ def generate(case: str | Case, n: int, seed: int, env: Environment | str = "shop
         if name not in ("slow", "fast"):
             raise ValueError(f"profile_tables: expected the profiles slow and/or fast, got {name!r}")
         _Durations(e, t, 0.0)  # checks that the table covers every move
-    normal_dfa = ltl.to_dfa(c.normal_formula)
-    half = n // 2
-    counts: Counter[str] = Counter()
-    bar = _progress(n, c.name, progress)
-
-    def make_net(mission, capacity=None) -> SystemNet:
-        net = SystemNet(e, mission, semantics=p.semantics, guided=p.guided, capacity=capacity)
-        if not net.coreachable(net.initial_state()):
-            raise ValueError(f"case {c.name!r}: mission {mission} cannot be completed from the start "
-                             f"in environment {e.name!r} under {p.semantics!r} semantics")
-        return net
-
-    def attempts(stream: str, rows: list) -> Iterator[int]:
-        """Run seeds of ``stream`` until ``rows`` holds half of the dataset."""
-        limit = n * p.max_attempts_factor
-        attempt = 0
-        while len(rows) < half:
-            if attempt == limit:
-                raise RuntimeError(f"case {c.name!r}: {stream} runs: fewer than needed after "
-                                   f"{limit} attempts ({dict(counts)})")
-            yield run_seed(seed, c.name, stream, attempt)
-            attempt += 1
-
-    rows_0: list[tuple[Trajectory, dict]] = []   # label 0
-    rows_1: list[tuple[Trajectory, dict]] = []   # label 1
-
-    def keep(run: Run, stream: str) -> bool:
-        counts[f"{stream}_{run.status}"] += 1
-        return run.status == "accepted"
-
-    def row(traj: Trajectory, label: int, variant: str, source: str, s: int, relabelled=False,
-            violation=-1, robot=-1) -> tuple[Trajectory, dict]:
-        return traj, {"label": label, "case": c.name, "variant": variant, "source": source,
-                      "relabelled": relabelled, "seed": s, "steps": len(traj),
-                      "violation_step": violation, "anomalous_robot": robot}
-
-    max_relabelled = int(half * p.relabelled_share)
-    low_level = c.kind == "low_level"
-    if low_level:
-        ll = p.low_level
-        at_start = Counter(r.start for r in e.robots)
-        nominal_cap = {q: (max(ll.start_capacity, at_start[q]) if q in at_start
-                           else ll.nominal_capacity) for q in e.places}
-        normal_net = make_net(c.normal_formula, nominal_cap)
-        crowd_net = make_net(c.normal_formula, {q: max(ll.crowding_capacity, nominal_cap[q])
-                                                for q in e.places})
-        for s in attempts("anomalous", rows_1):
-            rng = random.Random(s)
-            variant = ll.variants[rng.randrange(len(ll.variants))]
-            if variant == "crowding":
-                run = simulate(crowd_net, rng, p.max_steps, dur.make())
-                if not keep(run, "anomalous"):
-                    continue
-                where = _first_crowding(e, run, nominal_cap)
-                if where is None:
-                    counts["crowding_without_crowd"] += 1
-                    continue
-                step_i, robot = where
-            else:
-                k = min(ll.anomalous_robots, e.n_robots)
-                robots = sorted(rng.sample(range(e.n_robots), k))
-                kind = "slow" if variant in ("slow", "slowdown") else "fast"
-                f = ll.slow_factor if kind == "slow" else ll.fast_factor
-                before = rng.randint(1, 3) if variant == "slowdown" else 0
-                measured = profile_tables.get(kind)
-                run = simulate(normal_net, rng, p.max_steps, dur.make(
-                    dict.fromkeys(robots, f), dict.fromkeys(robots, measured) if measured else None,
-                    nominal_moves=before))
-                if not keep(run, "anomalous"):
-                    continue
-                moved = [i for i, st in enumerate(run.steps) if any(m.robot in robots for m in st.moves)]
-                if len(moved) <= before:
-                    counts["anomaly_never_moved"] += 1
-                    continue
-                step_i, robot = moved[before], e.robots[robots[0]].id
-            counts[f"variant_{variant}"] += 1
-            rows_1.append(row(_trajectory(e, run), 1, variant, "normal", s, violation=step_i,
-                              robot=robot))
-            bar.update(1)
+    runs = _Runs(c.name, n, seed, p.max_attempts_factor, _progress(n, c.name, progress))
+    if c.kind == "low_level":
+        normal_net = _anomalous_runs(runs, e, c, p, dur, profile_tables)
     else:
-        normal_net = make_net(c.normal_formula)
-        spurious_net = make_net(c.spurious_formula)
-        for s in attempts("spurious", rows_1):
-            rng = random.Random(s)
-            run = simulate(spurious_net, rng, p.max_steps, dur.make())
-            if not keep(run, "spurious"):
-                continue
-            verdict = ltl.monitor(normal_dfa, [st.observation for st in run.steps])
-            traj = _trajectory(e, run)
-            if verdict.satisfied:
-                counts["relabelled"] += 1
-                if len(rows_0) < max_relabelled:
-                    rows_0.append(row(traj, 0, "relabelled", "spurious", s, relabelled=True))
-                    bar.update(1)
-                continue
-            at = -1 if verdict.decided_at is None else verdict.decided_at
-            rows_1.append(row(traj, 1, "spurious", "spurious", s, violation=at))
-            bar.update(1)
-    for s in attempts("normal", rows_0):
+        normal_net = _spurious_runs(runs, e, c, p, dur)
+    for s in runs.attempts("normal", runs.rows_0):
         rng = random.Random(s)
         run = simulate(normal_net, rng, p.max_steps, dur.make())
-        if not keep(run, "normal"):
+        if runs.keep(run, "normal"):
+            runs.add(runs.rows_0, _trajectory(e, run), 0, "normal", "normal", s)
+    runs.bar.close()
+    return _dataset(runs, c, e, p, seed, durations, profile_tables, normal_net)
+
+
+class _Runs:
+    """The two halves of a dataset being drawn, the counts of what was drawn, the run seeds."""
+
+    def __init__(self, case: str, n: int, seed: int, max_attempts_factor: int, bar):
+        self.case, self.n, self.seed, self.half = case, n, seed, n // 2
+        self.limit = n * max_attempts_factor
+        self.counts: Counter[str] = Counter()
+        self.rows_0: list[tuple[Trajectory, dict]] = []   # label 0
+        self.rows_1: list[tuple[Trajectory, dict]] = []   # label 1
+        self.bar = bar
+
+    def attempts(self, stream: str, rows: list) -> Iterator[int]:
+        """Run seeds of ``stream`` until ``rows`` holds half of the dataset."""
+        attempt = 0
+        while len(rows) < self.half:
+            if attempt == self.limit:
+                raise RuntimeError(f"case {self.case!r}: {stream} runs: fewer than needed after "
+                                   f"{self.limit} attempts ({dict(self.counts)})")
+            yield run_seed(self.seed, self.case, stream, attempt)
+            attempt += 1
+
+    def keep(self, run: Run, stream: str) -> bool:
+        """Count how ``run`` ended; whether it was accepted."""
+        self.counts[f"{stream}_{run.status}"] += 1
+        return run.status == "accepted"
+
+    def add(self, rows: list, traj: Trajectory, label: int, variant: str, source: str, s: int,
+            relabelled: bool = False, violation: int = -1, robot: int = -1) -> None:
+        """Keep a run in ``rows`` with its label row."""
+        rows.append((traj, {"label": label, "case": self.case, "variant": variant,
+                            "source": source, "relabelled": relabelled, "seed": s,
+                            "steps": len(traj), "violation_step": violation,
+                            "anomalous_robot": robot}))
+        self.bar.update(1)
+
+
+def _net(e: Environment, c: Case, p: GeneratorParams, mission: ltl.Formula,
+         capacity: Mapping[str, int] | None = None) -> SystemNet:
+    """The system net of ``mission``; an error if the mission cannot be completed at all."""
+    net = SystemNet(e, mission, semantics=p.semantics, guided=p.guided, capacity=capacity)
+    if not net.coreachable(net.initial_state()):
+        raise ValueError(f"case {c.name!r}: mission {mission} cannot be completed from the start "
+                         f"in environment {e.name!r} under {p.semantics!r} semantics")
+    return net
+
+
+def _spurious_runs(runs: _Runs, e: Environment, c: Case, p: GeneratorParams,
+                   dur: _Durations) -> SystemNet:
+    """A mission case's label-1 half: runs of the spurious mission that violate the normal one;
+    those that satisfy it are relabelled runs of the label-0 half (up to ``relabelled_share``).
+    Returns the normal mission's net, for the rest of the label-0 half."""
+    normal_dfa = ltl.to_dfa(c.normal_formula)
+    max_relabelled = int(runs.half * p.relabelled_share)
+    normal_net = _net(e, c, p, c.normal_formula)
+    spurious_net = _net(e, c, p, c.spurious_formula)
+    for s in runs.attempts("spurious", runs.rows_1):
+        rng = random.Random(s)
+        run = simulate(spurious_net, rng, p.max_steps, dur.make())
+        if not runs.keep(run, "spurious"):
             continue
-        rows_0.append(row(_trajectory(e, run), 0, "normal", "normal", s))
-        bar.update(1)
-    bar.close()
-    rows = rows_0 + rows_1
+        verdict = ltl.monitor(normal_dfa, [st.observation for st in run.steps])
+        traj = _trajectory(e, run)
+        if verdict.satisfied:
+            runs.counts["relabelled"] += 1
+            if len(runs.rows_0) < max_relabelled:
+                runs.add(runs.rows_0, traj, 0, "relabelled", "spurious", s, relabelled=True)
+            continue
+        at = -1 if verdict.decided_at is None else verdict.decided_at
+        runs.add(runs.rows_1, traj, 1, "spurious", "spurious", s, violation=at)
+    return normal_net
+
+
+def _anomalous_runs(runs: _Runs, e: Environment, c: Case, p: GeneratorParams, dur: _Durations,
+                    profile_tables: Mapping[str, DurationTable]) -> SystemNet:
+    """The low-level case's label-1 half: runs of the normal mission with an execution anomaly
+    (slow, fast, slowdown or crowding). Returns the nominal net, for the label-0 half."""
+    ll = p.low_level
+    at_start = Counter(r.start for r in e.robots)
+    nominal_cap = {q: (max(ll.start_capacity, at_start[q]) if q in at_start
+                       else ll.nominal_capacity) for q in e.places}
+    normal_net = _net(e, c, p, c.normal_formula, nominal_cap)
+    crowd_net = _net(e, c, p, c.normal_formula, {q: max(ll.crowding_capacity, nominal_cap[q])
+                                                  for q in e.places})
+    for s in runs.attempts("anomalous", runs.rows_1):
+        rng = random.Random(s)
+        variant = ll.variants[rng.randrange(len(ll.variants))]
+        if variant == "crowding":
+            run = simulate(crowd_net, rng, p.max_steps, dur.make())
+            if not runs.keep(run, "anomalous"):
+                continue
+            where = _first_crowding(e, run, nominal_cap)
+            if where is None:
+                runs.counts["crowding_without_crowd"] += 1
+                continue
+            step_i, robot = where
+        else:
+            k = min(ll.anomalous_robots, e.n_robots)
+            robots = sorted(rng.sample(range(e.n_robots), k))
+            kind = "slow" if variant in ("slow", "slowdown") else "fast"
+            f = ll.slow_factor if kind == "slow" else ll.fast_factor
+            before = rng.randint(1, 3) if variant == "slowdown" else 0
+            measured = profile_tables.get(kind)
+            run = simulate(normal_net, rng, p.max_steps, dur.make(
+                dict.fromkeys(robots, f), dict.fromkeys(robots, measured) if measured else None,
+                nominal_moves=before))
+            if not runs.keep(run, "anomalous"):
+                continue
+            moved = [i for i, st in enumerate(run.steps) if any(m.robot in robots for m in st.moves)]
+            if len(moved) <= before:
+                runs.counts["anomaly_never_moved"] += 1
+                continue
+            step_i, robot = moved[before], e.robots[robots[0]].id
+        runs.counts[f"variant_{variant}"] += 1
+        runs.add(runs.rows_1, _trajectory(e, run), 1, variant, "normal", s, violation=step_i,
+                 robot=robot)
+    return normal_net
+
+
+def _dataset(runs: _Runs, c: Case, e: Environment, p: GeneratorParams, seed: int,
+             durations: DurationTable | None, profile_tables: Mapping[str, DurationTable],
+             normal_net: SystemNet) -> Dataset:
+    """The drawn runs as a dataset: label-0 rows first, indices, and ``meta.json``'s content."""
+    rows = runs.rows_0 + runs.rows_1
     trajectories = [t for t, _ in rows]
     labels = [{"index": i, **r} for i, (_, r) in enumerate(rows)]
     lengths = [len(t) for t in trajectories]
+    counts = runs.counts
     meta = {
         "case": c.name,
         "kind": c.kind,
@@ -352,14 +383,14 @@ def generate(case: str | Case, n: int, seed: int, env: Environment | str = "shop
         "semantics": p.semantics,
         "team_start": {f"r{r.id}": r.start for r in e.robots},
         "seed": seed,
-        "n": n,
+        "n": runs.n,
         "generator": asdict(p),
         "durations": "nominal x noise" if durations is None else _table_meta(durations),
         "profile_tables": {k: _table_meta(t) for k, t in profile_tables.items()},
         "guidance": {"normal": normal_net.guidance},
-        "counts": {"label_0": len(rows_0), "label_1": len(rows_1),
+        "counts": {"label_0": len(runs.rows_0), "label_1": len(runs.rows_1),
                    "relabelled": counts["relabelled"],
-                   "relabelled_kept": sum(1 for _, r in rows_0 if r["relabelled"]),
+                   "relabelled_kept": sum(1 for _, r in runs.rows_0 if r["relabelled"]),
                    **{k: v for k, v in sorted(counts.items()) if k != "relabelled"}},
         "mean_steps": round(sum(lengths) / len(lengths), 3),
         "nwnlib_version": __version__,

@@ -14,9 +14,9 @@ from __future__ import annotations
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
-from . import ltl
-from .env import Environment
-from .nwn import Move, Semantics, State, SystemNet
+from .. import ltl
+from ..core.env import Environment
+from ..core.nwn import Move, Semantics, State, SystemNet
 from .trajlog import Trajectory
 
 __all__ = ["ReplayResult", "replay", "replay_one"]
@@ -82,8 +82,8 @@ def replay(env: Environment, mission: ltl.DFA | ltl.Formula | str,
            strict_end: bool = False) -> list[ReplayResult]:
     """Replay every trajectory; one :class:`ReplayResult` each, in order.
 
-    >>> from nwnlib.env import load
-    >>> from nwnlib.trajlog import loads
+    >>> from nwnlib.core.env import load
+    >>> from nwnlib.data.trajlog import loads
     >>> log = "r1(5):p9(y4),p6(y3)\\nr1(9):p6(y3),p3(y1)\\nr1(8):p3(y1),p4(y2)-r2(5):p9(y4),p6(y3)\\n\\n"
     >>> [r.accepted for r in replay(load("shopping_mall"), "F(y1 & F(y2 & F y3))", loads(log))]
     [True]

@@ -21,9 +21,9 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from ..data.trajlog import Trajectory
 from .encoding import Vocabulary, encode
 from .model import Detector
-from .trajlog import Trajectory
 
 __all__ = ["Explanation", "explain", "token_attributions"]
 
@@ -32,8 +32,8 @@ def token_attributions(model: Detector, trajectories: Sequence[Trajectory], voca
                        batch_size: int = 64) -> list[np.ndarray]:
     """Gradient x input per token (one array of length = number of actions per trajectory).
 
-    >>> from nwnlib.trajlog import loads
-    >>> from nwnlib.detector_params import ModelConfig
+    >>> from nwnlib.data.trajlog import loads
+    >>> from nwnlib.detect.detector_params import ModelConfig
     >>> t = loads("r1(5):p9(y4),p6(y3)\\nr1(9):p6(y3),p3(y1)-r2(5):p9(y4),p6(y3)\\n")
     >>> v = Vocabulary.fit(t)
     >>> [a.shape for a in token_attributions(Detector(ModelConfig(layers=1), v), t, v)]

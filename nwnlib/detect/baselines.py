@@ -15,8 +15,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from . import ltl
-from .trajlog import Trajectory, observations
+from .. import ltl
+from ..data.trajlog import Trajectory, observations
 
 __all__ = ["BagOfTransitions", "monitor_predict"]
 
@@ -24,7 +24,7 @@ __all__ = ["BagOfTransitions", "monitor_predict"]
 class BagOfTransitions:
     """Logistic regression on bag-of-transitions features.
 
-    >>> from nwnlib.trajlog import loads
+    >>> from nwnlib.data.trajlog import loads
     >>> t = loads("r1(5):p9(y4),p6(y3)\\n\\nr1(9):p9(y4),p8(y8)\\n\\n")
     >>> BagOfTransitions(seed=0).fit(t * 5, [0, 1] * 5).predict_proba(t).round(1).tolist()
     [0.0, 1.0]
@@ -83,7 +83,7 @@ def monitor_predict(trajectories: Sequence[Trajectory], mission: ltl.Formula | s
                     start: dict[int, frozenset[str]], semantics: str = "post") -> np.ndarray:
     """1.0 where the trajectory violates ``mission`` (the exact monitor), else 0.0.
 
-    >>> from nwnlib.trajlog import loads
+    >>> from nwnlib.data.trajlog import loads
     >>> t = loads("r1(5):p9(y4),p6(y3)\\n\\nr1(6):p9(y4),p8(y8)\\n\\n")
     >>> monitor_predict(t, "F y8", {1: frozenset({"y4"})}).tolist()
     [1.0, 0.0]

@@ -22,11 +22,12 @@ import numpy as np
 import torch
 from torch import nn
 
-from . import ltl, train
+from .. import ltl
+from ..data.trajlog import Trajectory
+from . import train
 from .detector_params import ModelConfig, TrainConfig
 from .encoding import Batch, Vocabulary, encode, sinusoidal
 from .model import Detector
-from .trajlog import Trajectory
 
 __all__ = ["ConditionedDetector", "ConditionedResult", "MissionBatch", "MissionVocabulary", "fit",
            "formula_tokens", "parse_tokens", "predict"]

@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from .trajlog import Trajectory
+from ..data.trajlog import Trajectory
 
 __all__ = ["EMBED", "TOKEN_LAYOUT", "Batch", "Vocabulary", "duration_angle", "encode", "sinusoidal",
            "token_layout", "token_width"]
@@ -94,7 +94,7 @@ class Vocabulary:
                     t_max = max(t_max, float(a.duration))
         if not robots:
             raise ValueError("cannot fit a vocabulary on no actions")
-        from .trajlog import _natural_key
+        from ..data.trajlog import _natural_key
 
         return Vocabulary({r: i + 1 for i, r in enumerate(sorted(robots))},
                           {p: i + 1 for i, p in enumerate(sorted(places))},
@@ -148,7 +148,7 @@ class Batch:
 def encode(trajectories: Sequence[Trajectory], vocab: Vocabulary) -> Batch:
     """Encode trajectories into one padded batch (tokens in log order).
 
-    >>> from nwnlib.trajlog import loads
+    >>> from nwnlib.data.trajlog import loads
     >>> t = loads("r1(5):p9(y4),p6(y3)-r2(6):p9(y4),p8(y8)\\nr1(9):p6(y3),p3(y1)\\n")
     >>> b = encode(t, Vocabulary.fit(t)); b.robot.shape, b.mask.tolist(), b.step.tolist()
     (torch.Size([1, 3]), [[True, True, True]], [[0, 0, 1]])

@@ -18,8 +18,8 @@ import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from . import ltl
-from .trajlog import Action, Trajectory, observations
+from .. import ltl
+from ..data.trajlog import Action, Trajectory, observations
 
 __all__ = ["Blame", "monitor_blame", "step_observation"]
 
@@ -40,7 +40,7 @@ def step_observation(before: dict[int, frozenset[str]], step: Sequence[Action],
     """The observation of ``step`` from the labels of every robot's place ``before`` it, with
     the moves of the robots in ``undone`` taken back (they stay where they were).
 
-    >>> from nwnlib.trajlog import loads
+    >>> from nwnlib.data.trajlog import loads
     >>> step = loads("r1(5):p9(y4),p6(y3)-r2(6):p9(y4),p8(y8)\\n")[0][0]
     >>> before = {1: frozenset({"y4"}), 2: frozenset({"y4"})}
     >>> sorted(step_observation(before, step, "post"))
@@ -61,7 +61,7 @@ def monitor_blame(mission: ltl.DFA | ltl.Formula | str, trajectory: Trajectory,
                   start: dict[int, frozenset[str]], semantics: str = "post") -> Blame:
     """Where and by whom ``trajectory`` violates ``mission`` (see the module docstring).
 
-    >>> from nwnlib.trajlog import loads
+    >>> from nwnlib.data.trajlog import loads
     >>> t = loads("r1(5):p9(y4),p6(y3)\\nr1(6):p6(y3),p5(y7)-r2(6):p9(y4),p10(y10)\\n")[0]
     >>> monitor_blame("F(y1 & F(y2 & F y3)) & G !y10", t, {1: frozenset({"y4"}), 2: frozenset({"y4"})})
     Blame(kind='trap', step=1, robots=(2,))

@@ -28,7 +28,7 @@ __all__ = ["CONFIGS", "Detector", "ModelConfig", "token_width"]
 def token_width(config: ModelConfig, vocab: Vocabulary) -> int:
     """The width of one action token under ``config.encoding`` (the projection's input).
 
-    >>> from nwnlib.trajlog import loads
+    >>> from nwnlib.data.trajlog import loads
     >>> vocab = Vocabulary.fit(loads("r1(5):p9(y4),p6(y3)\\nr1(9):p6(y3),p3(y1)\\n"))
     >>> [token_width(ModelConfig(encoding=e), vocab) for e in ("learned", "onehot", "raw")]
     [133, 47, 7]
@@ -47,10 +47,10 @@ def token_width(config: ModelConfig, vocab: Vocabulary) -> int:
 class Detector(nn.Module):
     """The classifier; ``forward(batch)`` gives logits ``(B,)``.
 
-    >>> from nwnlib.trajlog import loads
+    >>> from nwnlib.data.trajlog import loads
     >>> t = loads("r1(5):p9(y4),p6(y3)\\nr1(9):p6(y3),p3(y1)\\n")
     >>> vocab = Vocabulary.fit(t)
-    >>> from nwnlib.encoding import encode
+    >>> from nwnlib.detect.encoding import encode
     >>> Detector(ModelConfig(layers=1), vocab)(encode(t, vocab)).shape
     torch.Size([1])
     """

@@ -19,8 +19,8 @@ smooths the tables: the generator draws from finitely many samples, so the exact
 would tell the profiles apart by their sample values alone, which no physical detector could;
 the smoothed ratio is the reference for a detector that treats durations as measurements.
 
->>> from nwnlib.trajlog import loads
->>> from nwnlib.durations import DurationTable, MoveDurations
+>>> from nwnlib.data.trajlog import loads
+>>> from nwnlib.data.durations import DurationTable, MoveDurations
 >>> nominal = DurationTable.from_moves([MoveDurations.of(9, 6, [4.5, 5.0, 5.5])])
 >>> slow = DurationTable.from_moves([MoveDurations.of(9, 6, [7.0, 7.5, 8.0])])
 >>> o = LikelihoodRatio(nominal, {"slow": slow}, {1: 9}, {9: 2, 6: 2}, ("slow",))
@@ -36,9 +36,9 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from .durations import DurationTable
-from .env import Environment
-from .trajlog import Action, Trajectory
+from ..core.env import Environment
+from ..data.durations import DurationTable
+from ..data.trajlog import Action, Trajectory
 
 __all__ = ["LikelihoodRatio", "capacities", "log_duration"]
 
@@ -49,7 +49,7 @@ SLOWDOWN_AFTER = (1, 2, 3)   # the generator's ``rng.randint(1, 3)`` nominal mov
 def capacities(env: Environment, nominal_capacity: int, start_capacity: int) -> dict[int, int]:
     """The normal runs' place capacities by log place id (as ``generate`` sets them).
 
-    >>> from nwnlib.env import load
+    >>> from nwnlib.core.env import load
     >>> capacities(load("shopping_mall"), 2, 4)[9]
     4
     """
@@ -78,7 +78,7 @@ def _logsumexp(xs: Sequence[float]) -> float:
 def log_duration(a: Action) -> float:
     """The natural log of a move's duration; a logged 0 s move stays finite (log 1e-9).
 
-    >>> from nwnlib.trajlog import loads
+    >>> from nwnlib.data.trajlog import loads
     >>> round(log_duration(loads("r1(5):p9(y4),p6(y3)\\n")[0][0][0]), 4)
     1.6094
     """

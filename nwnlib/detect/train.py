@@ -30,11 +30,11 @@ import numpy as np
 import torch
 from torch import nn
 
-from . import trajlog
+from ..data import trajlog
+from ..data.trajlog import Trajectory
 from .detector_params import CONFIGS, ModelConfig, TrainConfig
 from .encoding import Batch, Vocabulary, encode
 from .model import Detector
-from .trajlog import Trajectory
 
 __all__ = ["Split", "TrainConfig", "TrainResult", "canonical_hash", "evaluate", "fit",
            "inference_batches", "load_checkpoint", "metrics", "predict", "save_checkpoint", "split"]
@@ -79,7 +79,7 @@ def split(trajectories: Sequence[Trajectory], y: Sequence[int], seed: int = 0,
           val_fraction: float = 0.1, test_fraction: float = 0.1) -> Split:
     """A stratified, seeded split that keeps identical trajectories together.
 
-    >>> from nwnlib.trajlog import loads
+    >>> from nwnlib.data.trajlog import loads
     >>> t = loads("".join(f"r1({i}):p9(y4),p6(y3)\\n\\n" for i in range(1, 21)))
     >>> s = split(t, [0] * 10 + [1] * 10, seed=0); len(s.train), len(s.val), len(s.test)
     (16, 2, 2)

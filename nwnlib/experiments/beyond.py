@@ -4,7 +4,7 @@ against the generator's ground truth; one detector for all cases conditioned on 
 tested on the cases and on missions held out of training (:data:`HELD_OUT`); the per-case
 detectors across environments (the mall and ``office_floor``); and, for the low-level case, how
 much of its timing signal a per-robot statistic and the likelihood ratio of the generator's own
-tables (:mod:`nwnlib.oracle`) recover (:func:`robot_timing`) beside the model.
+tables (:mod:`nwnlib.detect.oracle`) recover (:func:`robot_timing`) beside the model.
 
 Ground truth (``labels.csv`` of a generated dataset): ``violation_step``, the step at which a
 spurious run first left the normal mission's language (the monitor's trap step; -1 when only the
@@ -21,12 +21,13 @@ from typing import Any
 
 import numpy as np
 
-from . import ltl, trajlog
-from .cases import Case
+from .. import ltl
+from ..core.env import load as load_env
+from ..data import trajlog
+from ..data.cases import Case
+from ..detect.localise import monitor_blame
+from ..detect.oracle import log_duration
 from .config import Params
-from .env import load as load_env
-from .localise import monitor_blame
-from .oracle import log_duration
 from .pipeline import _rounded, _start_labels
 
 __all__ = ["HELD_OUT", "conditioned", "cross_environment", "localisation", "pooled", "robot_timing",
@@ -51,15 +52,15 @@ def pooled(cases, tc) -> tuple[list, list[int], list[str], Any, dict[str, list[i
     case's test runs are its per-case model's). ``cases`` maps a case to ``(trajectories, y,
     normal mission)``; returns ``(trajectories, y, missions, split, test indices per case)``.
 
-    >>> from nwnlib.train import TrainConfig
-    >>> from nwnlib.trajlog import loads
+    >>> from nwnlib.detect.train import TrainConfig
+    >>> from nwnlib.data.trajlog import loads
     >>> runs = loads("\n".join(f"r1({d}):p9(y4),p6(y3)\n" for d in range(1, 21)))
     >>> t, y, m, s, tests = pooled({"a": (runs, [i % 2 for i in range(20)], "F y3"),
     ...                             "b": (runs, [i % 2 for i in range(20)], "F y4")}, TrainConfig())
     >>> len(t), m[0], m[20], len(s.train) + len(s.val) + len(s.test), [len(v) for v in tests.values()]
     (40, 'F y3', 'F y4', 40, [2, 2])
     """
-    from . import train
+    from ..detect import train
 
     trajs, y, missions, parts, tests = [], [], [], ([], [], []), {}
     for case, (runs, labels, mission) in cases.items():
@@ -81,9 +82,9 @@ def conditioned(params: Params, datasets_dir: str | Path) -> dict[str, Any]:
     with the pipeline's seed."""
     import dataclasses
 
-    from . import conditioned as cond
-    from . import train
-    from .generate import generate
+    from ..data.generate import generate
+    from ..detect import conditioned as cond
+    from ..detect import train
 
     datasets = {c: trajlog.read_dataset(Path(datasets_dir) / c) for c in params.cases.names}
     trajs, y, missions, split, tests = pooled(
@@ -112,8 +113,8 @@ def cross_environment(params: Params, models_dir: str | Path) -> dict[str, Any]:
     """Each case generated on ``beyond.other_environment`` (``beyond.cross_n`` runs; nominal
     durations with noise: no VMAS table there); the mall's per-case model tested on its test
     split, and a model trained there (same split)."""
-    from . import train
-    from .generate import generate
+    from ..data.generate import generate
+    from ..detect import train
 
     rows = {}
     env_name = params.beyond.other_environment
@@ -140,8 +141,8 @@ def cross_environment(params: Params, models_dir: str | Path) -> dict[str, Any]:
 def localisation(data_dir: str | Path, model_path: str | Path) -> dict[str, Any]:
     """Step and robot localisation on the spurious runs of a trained case's test split: the
     model's top-1/top-3 step and top-1 robot by gradient x input, the monitor's exact blame."""
-    from . import train
-    from .attribution import explain
+    from ..detect import train
+    from ..detect.attribution import explain
 
     data = trajlog.read_dataset(data_dir)
     model, vocab, _, ck = train.load_checkpoint(model_path)
@@ -187,7 +188,7 @@ def timing_statistic(trajectory: trajlog.Trajectory, log_mean: dict[tuple[int, i
     move's nominal log mean (``log_mean``, from the training split's normal runs), scaled by
     ``log_sd`` and sqrt(number of moves): one robot slow or fast throughout scores high.
 
-    >>> from nwnlib.trajlog import loads
+    >>> from nwnlib.data.trajlog import loads
     >>> t = loads("r1(10):p9(y4),p6(y3)-r2(5):p9(y4),p8(y8)\\n")[0]
     >>> round(timing_statistic(t, {(9, 6): math.log(5), (9, 8): math.log(5)}, 0.2), 2)
     3.47
@@ -206,11 +207,11 @@ def robot_timing(params: Params, data_dir: str | Path, model_path: str | Path,
                  tables_dir: str | Path) -> dict[str, Any]:
     """On the low-level case: :func:`timing_statistic` (move means from the training split's
     normal runs, threshold on validation) and the likelihood-ratio reference of
-    :mod:`nwnlib.oracle` (the generator's duration tables in ``tables_dir`` and capacities; the
+    :mod:`nwnlib.detect.oracle` (the generator's duration tables in ``tables_dir`` and capacities; the
     Bayes decision, no threshold fitted) beside the train stage's model (``model_path``, its
     threshold), per anomaly variant, on that model's test split."""
-    from . import train
-    from .oracle import LikelihoodRatio, capacities
+    from ..detect import train
+    from ..detect.oracle import LikelihoodRatio, capacities
     from .pipeline import load_tables
 
     ll = params.generator.low_level

@@ -16,9 +16,9 @@ from typing import Any, Literal, TypeVar, get_args, get_origin, get_type_hints
 
 import yaml
 
-from .detector_params import ModelConfig, TrainConfig
-from .generate import GeneratorParams, LowLevelParams
-from .lowlevel.params import SimulationParams
+from ..data.generate import GeneratorParams, LowLevelParams
+from ..detect.detector_params import ModelConfig, TrainConfig
+from ..lowlevel.params import SimulationParams
 
 __all__ = ["AblationParams", "BeyondParams", "CasesParams", "ConfigError", "EnvironmentParams",
            "GeneratorParams", "LowLevelParams", "ModelConfig", "Params", "PublishedParams",
@@ -51,7 +51,7 @@ class CasesParams:
     n: int = 2000
 
     def __post_init__(self) -> None:
-        from .cases import CASES
+        from ..data.cases import CASES
 
         for name in self.names:
             if name not in CASES:
@@ -72,7 +72,7 @@ class AblationParams:
     epochs: int = 10
 
     def __post_init__(self) -> None:
-        from .detector_params import ABLATIONS
+        from ..detect.detector_params import ABLATIONS
 
         for name in self.configs:
             if name not in ABLATIONS:
@@ -102,7 +102,7 @@ class PublishedParams:
     relabel: tuple[str, ...] = ("1", "2", "3", "6")  # the files whose normal mission is known
 
     def __post_init__(self) -> None:
-        from .authors import MISSIONS
+        from ..data.authors import MISSIONS
 
         for k in self.relabel:
             if k not in MISSIONS:

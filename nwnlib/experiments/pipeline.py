@@ -25,10 +25,10 @@ from typing import Any
 
 import numpy as np
 
-from . import authors, trajlog
+from ..core.env import Environment
+from ..core.env import load as load_env
+from ..data import authors, trajlog
 from .config import Params, load_params, scaled
-from .env import Environment
-from .env import load as load_env
 
 __all__ = ["PROFILES", "ablation_run", "generate_case", "load", "load_tables", "lowlevel_tables",
            "monitor_scores", "published", "test_predictions", "train_case"]
@@ -60,8 +60,8 @@ def _rounded(m: dict[str, Any]) -> dict[str, Any]:
 # -- lowlevel ------------------------------------------------------------------------------------
 def lowlevel_tables(params: Params, out_dir: str | Path, progress: bool = False) -> dict[str, Any]:
     """Measure the duration table of every profile with VMAS and write ``<profile>.json``."""
-    from . import durations
-    from .lowlevel.simulate import duration_table
+    from ..data import durations
+    from ..lowlevel.simulate import duration_table
 
     env = load_env(params.environment.name)
     out = Path(out_dir)
@@ -81,7 +81,7 @@ def lowlevel_tables(params: Params, out_dir: str | Path, progress: bool = False)
 
 def load_tables(directory: str | Path) -> dict[str, Any]:
     """The duration tables written by :func:`lowlevel_tables`, by profile."""
-    from . import durations
+    from ..data import durations
 
     return {name: durations.load(Path(directory) / f"{name}.json") for name in PROFILES}
 
@@ -89,7 +89,7 @@ def load_tables(directory: str | Path) -> dict[str, Any]:
 # -- generate ------------------------------------------------------------------------------------
 def generate_case(params: Params, case: str, tables_dir: str | Path, out_dir: str | Path):
     """Generate ``case`` (``cases.n`` runs) timed by the measured tables; write and return it."""
-    from .generate import generate
+    from ..data.generate import generate
 
     tables = load_tables(tables_dir)
     data = generate(case, params.cases.n, params.seed, params.environment.name, params.generator,
@@ -107,7 +107,7 @@ def _start_labels(env: Environment, team_start: dict[str, str]) -> dict[int, fro
 def monitor_scores(data: trajlog.Dataset, indices) -> tuple[np.ndarray, float]:
     """The exact monitor of the dataset's normal mission as a detector on ``indices``: 1.0 where
     the trajectory violates it; and its speed in trajectories per second."""
-    from .baselines import monitor_predict
+    from ..detect.baselines import monitor_predict
 
     env = load_env(data.meta["environment"])
     start = _start_labels(env, data.meta["team_start"])
@@ -118,7 +118,7 @@ def monitor_scores(data: trajlog.Dataset, indices) -> tuple[np.ndarray, float]:
 
 
 def _inference_speed(result, trajectories) -> float:
-    from . import train
+    from ..detect import train
 
     train.predict(result.model, trajectories[:64], result.vocab)  # warm-up
     t0 = time.perf_counter()
@@ -127,7 +127,7 @@ def _inference_speed(result, trajectories) -> float:
 
 
 def _fit(params: Params, trajectories, y, config, progress: bool):
-    from . import train
+    from ..detect import train
 
     return train.fit(trajectories, y, config, params.train, progress=progress)
 
@@ -142,8 +142,8 @@ def train_case(params: Params, case: str, data_dir: str | Path, model_path: str 
                progress: bool = False) -> dict[str, Any]:
     """Train the detector of ``case`` on its dataset; evaluate it, the monitor and the baseline
     on the test split; save the checkpoint (with its curves as ``<model>.curves.csv``)."""
-    from . import train
-    from .baselines import BagOfTransitions
+    from ..detect import train
+    from ..detect.baselines import BagOfTransitions
 
     data = trajlog.read_dataset(data_dir)
     y = data.y
@@ -182,7 +182,7 @@ def test_predictions(model_path: str | Path, data_dir: str | Path
     """The test split of a :func:`train_case` checkpoint predicted again: the dataset, the test
     indices, the scores and the threshold. The checkpoint must come from this dataset (its hash)
     and the predictions must give the confusion counts it recorded."""
-    from . import train
+    from ..detect import train
 
     model, vocab, threshold, ck = train.load_checkpoint(model_path)
     extra = ck["extra"]
@@ -220,8 +220,8 @@ def ablation_run(params: Params, data_dir: str | Path, run: str, paper_row: dict
     ...     print(str(exc)[:55])
     unknown run 'mean': expected one of onehot, raw, mean_p
     """
-    from . import train
-    from .detector_params import ablated
+    from ..detect import train
+    from ..detect.detector_params import ablated
 
     a = params.ablation
     if run not in a.runs:
@@ -260,9 +260,9 @@ def published_labels(k: str, trajectories, segments, relabel: bool) -> list[int]
             y[i] = label
     if not relabel:
         return y
-    from . import ltl
-    from .nwn import SystemNet
-    from .replay import replay_one
+    from .. import ltl
+    from ..core.nwn import SystemNet
+    from ..data.replay import replay_one
 
     net = SystemNet(load_env("shopping_mall"), authors.MISSIONS[k], semantics="renew",
                     guided=False)
@@ -312,7 +312,7 @@ def published(params: Params, root: str | Path = ".", progress: bool = False,
     file and its test set the README's labels (Dataset2), the README's fit is reported for both
     (training is deterministic: a second fit would be the same); ``fit_of`` names the labels
     each row's model was trained on."""
-    from . import train
+    from ..detect import train
 
     files = files if files is not None else published_files(params, root)
     if files is None:
@@ -353,7 +353,7 @@ def replay_published(params: Params, root: str | Path = ".",
     """Replay each published file with a known mission under ``renew``: how many runs of each
     README segment the normal net accepts (NOTES.md's label-noise counts). ``files`` as for
     :func:`published`."""
-    from .replay import replay
+    from ..data.replay import replay
 
     files = files if files is not None else published_files(params, root)
     if files is None:

@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     import matplotlib.axes
 
-    from .env import Environment
+    from ..core.env import Environment
 
 __all__ = ["plot_durations", "plot_environment", "plot_evaluation", "plot_lengths", "plot_paths"]
 
@@ -21,7 +21,7 @@ def plot_environment(env: Environment, ax: matplotlib.axes.Axes | None = None,
     """Draw ``env`` (it needs geometry) onto ``ax`` (a new figure when None); return the axes.
 
     >>> import matplotlib; matplotlib.use("Agg")
-    >>> from nwnlib.env import load
+    >>> from nwnlib.core.env import load
     >>> ax = plot_environment(load("shopping_mall"))
     >>> len(ax.patches)   # 24 wall boxes
     24

@@ -16,7 +16,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from .trajlog import write_text_atomic
+from ..data.trajlog import write_text_atomic
 
 __all__ = ["ABLATION_NAMES", "ERRORS_COLUMNS", "LAYERS_COLUMNS", "METRICS", "PAPER_TABLE1",
            "PAPER_TABLE2", "errors_by_variant", "layers_table", "readme_sync", "table1", "table2",

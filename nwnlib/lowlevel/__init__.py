@@ -5,6 +5,9 @@
 animations), ``params`` (the parameters, importable without torch). The simulators are imported
 only when used: ``import nwnlib.lowlevel`` stays light.
 
+Layer rule: imports ``nwnlib.ltl``, ``nwnlib.core`` and ``nwnlib.data`` (the environment, logs and
+duration tables); vmas and ompl live in this layer only.
+
 >>> from nwnlib.lowlevel import SimulationParams, PROFILES
 >>> SimulationParams().max_speed, sorted(PROFILES)
 (0.1, ['fast', 'nominal', 'slow'])

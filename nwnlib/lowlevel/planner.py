@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..env import Environment
+from ..core.env import Environment
 
 __all__ = ["PlanningError", "Planner", "segment_clear"]
 

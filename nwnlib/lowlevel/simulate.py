@@ -25,8 +25,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from ..durations import DurationTable, MoveDurations
-from ..env import Environment
+from ..core.env import Environment
+from ..data.durations import DurationTable, MoveDurations
 from .params import SimulationParams, profile
 from .planner import Planner, segment_clear
 from .world import Controller, MallScenario

@@ -23,7 +23,7 @@ from vmas.simulator.core import Agent, Box, Landmark, Sphere, World
 from vmas.simulator.scenario import BaseScenario
 from vmas.simulator.utils import Color, ScenarioUtils
 
-from ..env import Environment
+from ..core.env import Environment
 from .params import SimulationParams
 
 __all__ = ["Controller", "MallScenario"]
@@ -39,7 +39,7 @@ TRAIL_COLOURS = [(0.10, 0.30, 0.90), (0.90, 0.20, 0.10), (0.10, 0.60, 0.20), (0.
 class MallScenario(BaseScenario):
     """VMAS scenario of an environment's geometry (see the module docstring).
 
-    ``make_world`` keywords: ``env`` (an :class:`~nwnlib.env.Environment` with geometry),
+    ``make_world`` keywords: ``env`` (an :class:`~nwnlib.core.env.Environment` with geometry),
     ``n_agents``, ``params`` (:class:`SimulationParams`) and ``robot_params`` (one per agent,
     default ``params``); unknown keywords are errors. Positions are set by the caller through
     :meth:`place` before or after ``reset``.
@@ -159,6 +159,6 @@ class Controller:
 if __name__ == "__main__":  # pragma: no cover - interactive
     from vmas import render_interactively
 
-    from ..env import load
+    from ..core.env import load
 
     render_interactively(MallScenario(), control_two_agents=True, env=load("shopping_mall"))

@@ -9,8 +9,9 @@ DESIGN.md §3, paper §III-B. The running mission of the paper is ``F(y1 & F(y2 
 (True, True, 3)
 
 Modules: ``syntax`` (AST, parser, printer), ``semantics`` (the reference oracle ``holds``),
-``bdd`` (canonical state representation), ``automaton`` (``to_dfa``), ``monitor``. This package
-imports nothing else of the project (DESIGN.md §10).
+``bdd`` (canonical state representation), ``automaton`` (``to_dfa``), ``monitor``.
+
+Layer rule: the bottom layer; imports nothing else of the project (DESIGN.md §10).
 """
 
 from .automaton import DFA, Guard, to_dfa

@@ -1,0 +1,11 @@
+"""Logs and datasets (paper §III-B/C, DESIGN.md §3 and §5).
+
+``trajlog`` (the authors' trajectory log format and the dataset directory), ``cases`` (the
+paper's seven cases), ``durations`` (duration tables), ``generate`` (random-policy simulation of
+the NWN with exact labels), ``replay`` (checking a log against the nets), ``authors`` (the
+authors' published files and their recovered missions).
+
+Layer rule: imports ``nwnlib.ltl`` and ``nwnlib.core``; never torch, vmas or ompl. ``trajlog``,
+``cases``, ``durations`` and ``authors`` do not import the nets, so the detectors can read logs
+without loading them.
+"""

@@ -1,0 +1,13 @@
+"""Detectors and what explains them (paper §III-D/E, §IV; DESIGN.md §6 and §7).
+
+``encoding`` (one token per action), ``model`` (the Transformer), ``detector_params`` (its
+configurations), ``train`` (fitting, early stopping, evaluation, checkpoints), ``baselines``
+(the exact monitor and a bag of transitions), ``attribution`` and ``localise`` (which step
+a flag comes from), ``oracle`` (the likelihood-ratio reference of the generator's timing),
+``conditioned`` (a detector conditioned on the mission).
+
+Layer rule: imports ``nwnlib.ltl``, ``nwnlib.core.env`` and the log side of ``nwnlib.data``
+(``trajlog``, ``cases``, ``durations``, ``authors``); the detectors work on logs, never on nets
+or the simulators (not ``core.nwn``, ``core.petri``, ``data.generate``, ``data.replay`` or
+``nwnlib.lowlevel``). torch lives in this layer.
+"""
