@@ -16,7 +16,7 @@ export DVC_NO_ANALYTICS := 1
 # dvc stages and notebook kernels must find the environment's tools (papermill, python).
 export PATH := $(abspath $(BIN)):$(PATH)
 
-.PHONY: test reproduce setup system-deps lint lock bench clean-notebooks readme-tables clean
+.PHONY: test reproduce setup system-deps lint lock bench lab clean-notebooks readme-tables clean
 
 test: setup lint
 	$(BIN)/pytest $(PYTEST_ARGS)
@@ -25,6 +25,13 @@ reproduce: setup
 	$(BIN)/dvc repro
 
 setup: system-deps $(VENV)/.installed
+
+# JupyterLab on notebooks/ with the project's environment as its kernel (python3 is .venv's).
+# Notebooks opened here run at smoke scale and write under build/figures (their parameters
+# cell says how to change either); LAB_ARGS adds options, e.g. LAB_ARGS="--no-browser --port 8899".
+LAB_ARGS ?=
+lab: setup
+	$(BIN)/jupyter lab --notebook-dir=notebooks $$([ "$$(id -u)" = 0 ] && echo --allow-root) $(LAB_ARGS)
 
 # Install the Debian packages whose command or library is missing. Not root or not apt: say which.
 system-deps:
@@ -69,9 +76,10 @@ bench: setup
 clean-notebooks: setup
 	$(PY) scripts/clean_notebooks.py --execute notebooks/*.ipynb
 
-# Copy the committed tables (figures/NAME.md) into the README's <!-- table:NAME --> blocks.
+# Copy the committed tables (figures/NAME.md) into the <!-- table:NAME --> blocks of the README
+# and of docs/*.md.
 readme-tables: setup
-	$(PY) -c 'from nwnlib.experiments.report import readme_sync; print("refreshed:", readme_sync("README.md", "figures") or "nothing")'
+	@for f in README.md docs/*.md; do $(PY) -c 'import sys; from nwnlib.experiments.report import readme_sync; print(sys.argv[1], "refreshed:", readme_sync(sys.argv[1], "figures") or "nothing")' $$f; done
 
 clean:
 	rm -rf build .pytest_cache .ruff_cache .hypothesis

@@ -221,13 +221,13 @@ stages:
             cache: false
 
   published:
-    # reads params.published.data (outside the repository, so not a DVC dependency)
     cmd: >-
       mkdir -p build/notebooks &&
       papermill -k python3 --cwd notebooks --no-progress-bar
       notebooks/06_compare_published_data.ipynb build/notebooks/06_compare_published_data.ipynb
       -p scale ${scale} -p root .. -p figures_dir ../figures
     deps:
+      - data/authors/ShoppingMall
       - notebooks/06_compare_published_data.ipynb
       - nwnlib/data/authors.py
       - nwnlib/data/replay.py
@@ -393,12 +393,6 @@ stages:
       - ablation
     outs:
       - build/notebooks/08_report_tables.ipynb
-      - figures/table1.md:
-          cache: false
-      - figures/table1.csv:
-          cache: false
-      - figures/table1_f1.png:
-          cache: false
       - figures/table2.md:
           cache: false
       - figures/table2.csv:
@@ -413,4 +407,216 @@ stages:
           cache: false
     metrics:
       - figures/metrics/ablation.json:
+          cache: false
+
+
+  team:
+    foreach: ${cases.names}
+    do:
+      cmd: >-
+        mkdir -p build/notebooks &&
+        papermill -k python3 --cwd notebooks --no-progress-bar
+        notebooks/04_train_detectors.ipynb build/notebooks/04_train_detectors_team_${item}.ipynb
+        -p scale ${scale} -p case ${item} -p family team -p datasets_dir ../build/datasets
+        -p models_dir ../build/models -p figures_dir ../figures
+      deps:
+        - notebooks/04_train_detectors.ipynb
+        - build/datasets/${item}
+        - nwnlib/detect/state.py
+        - nwnlib/detect/team.py
+        - nwnlib/detect/detectors.py
+        - nwnlib/detect/attribution.py
+        - nwnlib/detect/train.py
+        - nwnlib/detect/detector_params.py
+        - nwnlib/detect/baselines.py
+        - nwnlib/ltl
+        - nwnlib/experiments/pipeline.py
+        - nwnlib/experiments/report.py
+        - nwnlib/experiments/plots.py
+      params:
+        - scale
+        - seed
+        - team
+        - train
+        - smoke.epochs
+        - smoke.threads
+      outs:
+        - build/notebooks/04_train_detectors_team_${item}.ipynb
+        - build/models/team_${item}.pt
+        - build/models/team_${item}.pt.curves.csv
+        - figures/train_team_${item}.png:
+            cache: false
+      metrics:
+        - figures/metrics/train_team_${item}.json:
+            cache: false
+      plots:
+        - figures/curves_team_${item}.csv:
+            cache: false
+            x: epoch
+            y: val_loss
+
+  published_team:
+    cmd: >-
+      mkdir -p build/notebooks &&
+      papermill -k python3 --cwd notebooks --no-progress-bar
+      notebooks/06_compare_published_data.ipynb build/notebooks/06_compare_published_data_team.ipynb
+      -p scale ${scale} -p family team -p root .. -p figures_dir ../figures
+    deps:
+      - data/authors/ShoppingMall
+      - notebooks/06_compare_published_data.ipynb
+      - nwnlib/data/authors.py
+      - nwnlib/data/replay.py
+      - nwnlib/core/nwn.py
+      - nwnlib/core/guidance.py
+      - nwnlib/detect/state.py
+      - nwnlib/detect/team.py
+      - nwnlib/detect/detectors.py
+      - nwnlib/detect/train.py
+      - nwnlib/detect/detector_params.py
+      - nwnlib/experiments/pipeline.py
+      - nwnlib/experiments/report.py
+    params:
+      - scale
+      - seed
+      - team
+      - train
+      - published
+      - smoke.epochs
+      - smoke.threads
+      - smoke.published_limit
+    outs:
+      - build/notebooks/06_compare_published_data_team.ipynb
+      - figures/published_team.md:
+          cache: false
+      - figures/published_team.csv:
+          cache: false
+    metrics:
+      - figures/metrics/published_team.json:
+          cache: false
+
+  mine:
+    foreach: ${mine.cases}
+    do:
+      cmd: >-
+        mkdir -p build/notebooks &&
+        papermill -k python3 --cwd notebooks --no-progress-bar
+        notebooks/09_mine_missions.ipynb build/notebooks/09_mine_missions_${item}.ipynb
+        -p scale ${scale} -p case ${item} -p datasets_dir ../build/datasets -p figures_dir ../figures
+      deps:
+        - notebooks/09_mine_missions.ipynb
+        - build/datasets/${item}
+        - nwnlib/ltl
+        - nwnlib/data/mine.py
+        - nwnlib/data/trajlog.py
+        - nwnlib/data/generate.py
+        - nwnlib/data/cases.py
+        - nwnlib/core/nwn.py
+        - nwnlib/core/guidance.py
+        - nwnlib/core/env.py
+        - nwnlib/environments/shopping_mall.yaml
+        - nwnlib/detect/train.py
+        - nwnlib/experiments/mining.py
+        - nwnlib/experiments/config.py
+      params:
+        - scale
+        - seed
+        - generator
+        - train.seed
+        - train.val_fraction
+        - train.test_fraction
+        - mine
+        - smoke.n
+      outs:
+        - build/notebooks/09_mine_missions_${item}.ipynb
+        - figures/mine_${item}.png:
+            cache: false
+      metrics:
+        - figures/metrics/mine_${item}.json:
+            cache: false
+
+  mine_published:
+    cmd: >-
+      mkdir -p build/notebooks &&
+      papermill -k python3 --cwd notebooks --no-progress-bar
+      notebooks/10_mine_published_files.ipynb build/notebooks/10_mine_published_files.ipynb
+      -p scale ${scale} -p root .. -p figures_dir ../figures
+    deps:
+      - data/authors/ShoppingMall
+      - notebooks/10_mine_published_files.ipynb
+      - nwnlib/ltl
+      - nwnlib/data/mine.py
+      - nwnlib/data/authors.py
+      - nwnlib/data/replay.py
+      - nwnlib/core/nwn.py
+      - nwnlib/core/guidance.py
+      - nwnlib/experiments/mining.py
+      - nwnlib/experiments/pipeline.py
+      - nwnlib/experiments/report.py
+    params:
+      - scale
+      - published
+      - mine
+      - smoke.published_limit
+    outs:
+      - build/notebooks/10_mine_published_files.ipynb
+      - figures/mined_published.md:
+          cache: false
+      - figures/mined_published.csv:
+          cache: false
+    metrics:
+      - figures/metrics/mine_published.json:
+          cache: false
+
+  table1:
+    cmd: >-
+      mkdir -p build/notebooks &&
+      papermill -k python3 --cwd notebooks --no-progress-bar
+      notebooks/11_report_table1.ipynb build/notebooks/11_report_table1.ipynb
+      -p scale ${scale} -p figures_dir ../figures
+    deps:
+      - notebooks/11_report_table1.ipynb
+      - nwnlib/experiments/report.py
+      - nwnlib/experiments/mining.py
+      - figures/metrics/train_forbidden_zone.json
+      - figures/metrics/train_sequentiality.json
+      - figures/metrics/train_mutual_exclusion.json
+      - figures/metrics/train_conditional_access.json
+      - figures/metrics/train_simultaneity.json
+      - figures/metrics/train_recurrency.json
+      - figures/metrics/train_low_level.json
+      - figures/metrics/mine_forbidden_zone.json
+      - figures/metrics/mine_sequentiality.json
+      - figures/metrics/mine_mutual_exclusion.json
+      - figures/metrics/mine_conditional_access.json
+      - figures/metrics/mine_simultaneity.json
+      - figures/metrics/mine_recurrency.json
+      - figures/metrics/train_team_forbidden_zone.json
+      - figures/metrics/train_team_sequentiality.json
+      - figures/metrics/train_team_mutual_exclusion.json
+      - figures/metrics/train_team_conditional_access.json
+      - figures/metrics/train_team_simultaneity.json
+      - figures/metrics/train_team_recurrency.json
+      - figures/metrics/train_team_low_level.json
+    params:
+      - cases.names
+      - mine.cases
+    outs:
+      - build/notebooks/11_report_table1.ipynb
+      - figures/table1.md:
+          cache: false
+      - figures/table1.csv:
+          cache: false
+      - figures/table1_f1.png:
+          cache: false
+      - figures/mined.md:
+          cache: false
+      - figures/mined.csv:
+          cache: false
+      - figures/mined_efficiency.md:
+          cache: false
+      - figures/mined_efficiency.csv:
+          cache: false
+      - figures/mined_efficiency_wide.md:
+          cache: false
+      - figures/mined_efficiency_wide.csv:
           cache: false

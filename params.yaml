@@ -51,6 +51,17 @@ model:                 # nwnlib.detect.detector_params.ModelConfig: the paper's 
   dropout: 0.1
   pool: max            # max | mean (ablation)
   head_hidden: 128
+team:                  # nwnlib.detect.detector_params.TeamConfig: the team detector (beyond the paper)
+  d_model: 128         # GRU width over step tokens of the team's state and timing
+  layers: 1
+  place_dim: 16        # embedding of each robot's place
+  dropout: 0.1
+  head_hidden: 64
+  lr: 0.003            # Adam
+  epochs: 60           # at most; early stopping on the validation loss
+  patience: 10
+  permute: true        # training: robot slots in a random order per batch (identical robots)
+  seen: true           # tokens also carry the labels observed so far
 train:                 # nwnlib.detect.detector_params.TrainConfig
   epochs: 30           # at most; early stopping on the validation loss ends most runs sooner
   batch_size: 64
@@ -71,8 +82,8 @@ ablation:              # Table II: the paper's ablations of `model`, on one case
   configs: [onehot, raw, mean_pool, reduced_heads, increased_heads]
   layers: [1, 2]       # numbers of layers L compared on validation loss (the chosen one is reported)
   epochs: 10           # at most, per ablation (the paper model's run on simultaneity stopped at 10)
-published:             # the authors' ShoppingMall files (skipped, and said so, when absent)
-  data: ../shared/data/authors/ShoppingMall   # relative to the repository root
+published:             # the authors' ShoppingMall files (vendored: data/authors/README.md)
+  data: data/authors/ShoppingMall   # relative to the repository root
   datasets: ["1", "2", "3", "4", "5", "6", "7_1", "7_2"]
   relabel: ["1", "2", "3", "6"]              # files whose normal mission is known (NOTES.md)
 beyond:                # notebook 07: the experiments beyond the paper
@@ -80,6 +91,28 @@ beyond:                # notebook 07: the experiments beyond the paper
   held_out_n: 1000     # runs per held-out mission (tested on, never trained on)
   cross_n: 1000        # runs per case on the other environment
   conditioned_epochs: 12  # at most, for the one model over all seven cases (11,200 training runs)
+mine:                  # notebooks 09-11: the mission learned from labelled runs (nwn mine)
+  learner:             # nwnlib.ltl.learn.LearnParams
+    budget: 10.0       # seconds per search (anytime: the best formula so far at the end)
+    max_size: 80       # syntax-tree nodes
+    max_error: 0.0     # share of the runs it may misclassify (exact by default)
+    max_conj: 3        # propositions per atom (y3 & y4 & y5)
+    max_chain: 12      # atoms per ordered visit
+    beam: 1600         # chains of single propositions kept per length
+    strict: false      # also ordered visits with strict links, F(a & X F b)
+    until: false       # also ordered phases, a U (b U c)
+    validation: 0.2    # held-out share to choose smallest / specific (when no split is given)
+    seed: 0
+  cases: [forbidden_zone, sequentiality, mutual_exclusion, conditional_access, simultaneity,
+          recurrency]
+  fresh_runs: 10000    # fresh runs of both missions: the learned formula against the mission
+  fresh_seed: 1
+  sizes: [10, 20, 50, 100, 200, 400, 1600]   # the sample-efficiency curve (training runs)
+  seeds: 5
+  noise: 0.05          # training and validation labels flipped for the noise check
+  noise_max_error: 0.08
+  published_max_error: 0.1   # README labels of the authors' files
+  published_max_conj: 4      # Dataset3: F(y8 & y7 & y9 & y10)
 smoke:                 # what `scale: smoke` shrinks: the whole graph in a few minutes
   n: 40
   epochs: 1

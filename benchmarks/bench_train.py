@@ -28,6 +28,10 @@ All timed parts run on ``--threads`` torch threads (default 2, ``torch.set_num_t
 7. (``--whatif``) the same epoch with the variants of ``train.py`` one could change without
    changing the model: no fill of uninitialised memory, no deterministic algorithms, Adam
    ``foreach`` / ``fused``; and the validation pass in length-bucketed batches of 64.
+8. The team detector (``params.yaml``'s ``team``: step tokens, a GRU) beside the paper model, per
+   case of ``--train-cases``, both trained to early stopping on the same split and machine in
+   this run: fit seconds and epochs, test F1, inference trajectories/s (best of
+   ``--predict-repeat``) and the ratios (goals: fit <= 2x the paper model's, inference >= 1x).
 
 Each section ends with its wall and CPU time, the CPU other processes took meanwhile and the
 load average: this machine may be shared, and a cpu/wall well under the thread count means
@@ -35,7 +39,7 @@ the numbers are inflated.
 
     python benchmarks/bench_train.py [--threads 2] [--probe-threads 1] [--epochs-timed 3]
                                      [--train-cases forbidden_zone,simultaneity] [--bs1-steps 300]
-                                     [--sections 1,2,3,4,5,6] [--whatif]
+                                     [--sections 1,2,3,4,5,6,8] [--whatif]
 """
 
 from __future__ import annotations
@@ -370,6 +374,40 @@ def bench_fit(cache: dict, cases: list[str], threads: int, peak: float) -> None:
     print()
 
 
+def bench_team(cache: dict, cases: list[str], threads: int, repeat: int) -> None:
+    from nwnlib.detect import detectors
+    from nwnlib.detect.detector_params import TeamConfig
+
+    tc = TrainConfig(threads=threads)
+    print(f"## 8. The team detector beside the paper model, n={N}, TrainConfig(threads={threads}); "
+          f"team: {TeamConfig()}")
+    print()
+    meter = Meter()
+    rows = []
+    for case in cases:
+        trajs, y, _ = dataset(case, cache)
+        got = {}
+        for name in ("paper", "team"):
+            t0 = time.perf_counter()
+            res = detectors.fit(trajs, y, name, tc)
+            wall = time.perf_counter() - t0
+            det = detectors.trained(res)
+            test = [trajs[i] for i in res.split.test]
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                m = train.metrics([y[i] for i in res.split.test], det.predict(test), res.threshold)
+                best = time_best(lambda d=det, t=trajs: d.predict(t), repeat)   # after a warm-up call
+            got[name] = (wall, len(res.history), m["f1"], len(trajs) / best)
+            torch.set_num_threads(threads)
+        (pw, pe, pf, pr), (tw, te, tf, tr) = got["paper"], got["team"]
+        rows.append([case, f"{pw:.1f}", str(pe), f"{pf:.3f}", f"{pr:,.0f}", f"{tw:.1f}", str(te),
+                     f"{tf:.3f}", f"{tr:,.0f}", f"{tw / pw:.2f}", f"{tr / pr:.2f}"])
+    table(["case", "paper fit s", "epochs", "test F1", "traj/s", "team fit s", "epochs", "test F1",
+           "traj/s", "fit time team/paper (goal <= 2)", "inference team/paper (goal >= 1)"], rows)
+    print(meter.line(threads))
+    print()
+
+
 # -- 4. inference ----------------------------------------------------------------------------
 def bench_predict(st: Setup, threads: int, peak: float, repeat: int) -> None:
     trajs, vocab, model = st.trajectories, st.vocab, st.model
@@ -643,7 +681,7 @@ def main() -> None:
     ap.add_argument("--bs1-steps", type=int, default=300,
                     help="batch-size-1 steps timed in section 5 (0: the full epoch)")
     ap.add_argument("--top-ops", type=int, default=15, help="rows of the operator table in section 6")
-    ap.add_argument("--sections", default="1,2,3,4,5,6", help="sections to run (2 is needed by 4-7)")
+    ap.add_argument("--sections", default="1,2,3,4,5,6,8", help="sections to run (2 is needed by 4-7)")
     ap.add_argument("--whatif", action="store_true", help="also run section 7")
     ap.add_argument("--whatif-rounds", type=int, default=2, help="best of WHATIF_ROUNDS in section 7")
     args = ap.parse_args()
@@ -671,6 +709,9 @@ def main() -> None:
         st = bench_epoch(cache, args.threads, args.probe_threads, args.epochs_timed, peak)
     if 3 in sections:
         bench_fit(cache, [c for c in args.train_cases.split(",") if c], args.threads, peak)
+    if 8 in sections:
+        bench_team(cache, [c for c in args.train_cases.split(",") if c], args.threads,
+                   args.predict_repeat)
     if st is not None:
         if 4 in sections:
             bench_predict(st, args.threads, peak, args.predict_repeat)

@@ -23,7 +23,7 @@ from nwnlib import trajlog
 from nwnlib.data.trajlog import Action
 
 ROOT = Path(__file__).resolve().parents[1]
-DEFAULT_DATA = ROOT.parent / "shared" / "data" / "authors" / "ShoppingMall"
+DEFAULT_DATA = ROOT / "data" / "authors" / "ShoppingMall"   # vendored (data/authors/README.md)
 NAIVE_RE = re.compile(r"r(\d+)\((\d+(?:\.\d+)?)\):p(\d+)\(([^)]+)\),p(\d+)\(([^)]+)\)")
 
 
@@ -62,8 +62,17 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
     files = sorted(args.data.glob("Dataset*.txt"))
+    packed = sorted(args.data.glob("Dataset*.txt.gz"))
+    if not files and packed:   # the vendored copies: parse their text, not the gunzip
+        import gzip
+        import tempfile
+
+        plain = Path(tempfile.mkdtemp(prefix="nwn-logs-"))
+        for f in packed:
+            (plain / f.name.removesuffix(".gz")).write_bytes(gzip.decompress(f.read_bytes()))
+        files = sorted(plain.glob("Dataset*.txt"))
     if not files:
-        raise SystemExit(f"no Dataset*.txt under {args.data} (pass --data DIR)")
+        raise SystemExit(f"no Dataset*.txt(.gz) under {args.data} (pass --data DIR)")
     ours = [trajlog.read(f) for f in files]
     naive = [naive_read(f) for f in files]
     assert ours == naive, "the two readers disagree"

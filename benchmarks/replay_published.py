@@ -1,7 +1,7 @@
 """Replay the authors' full ShoppingMall datasets against the missions recovered from their nets.
 
 For Dataset1, 2, 3, 4, 6 and their ``_noisy`` versions, each labelled segment of
-``/work/shared/data/authors/NOTES.md`` is replayed under the ``renew`` observation rule
+``data/authors/NOTES.md`` is replayed under the ``renew`` observation rule
 (DESIGN.md §4) against the mission that produced it: normal segments (including the slow/fast
 ones) against the normal mission, spurious segments against the spurious mission (Dataset4:
 variant A ``(y9 & y7)``, variant B ``y7`` in place of ``(y9 | y7)``). Printed per segment:
@@ -24,10 +24,11 @@ from pathlib import Path
 from nwnlib import ltl, trajlog
 from nwnlib.core.env import load
 from nwnlib.data.authors import MISSIONS as KNOWN
+from nwnlib.data.authors import log_path
 from nwnlib.data.replay import replay
 
 ROOT = Path(__file__).resolve().parents[1]
-DEFAULT_DATA = ROOT.parent / "shared" / "data" / "authors" / "ShoppingMall"
+DEFAULT_DATA = ROOT / "data" / "authors" / "ShoppingMall"   # vendored (data/authors/README.md)
 
 PHI = "G(!y7 & !y8 & !y9 & !y10)"
 D4 = "F((y9 | y7) & F(y5 & y6)) & G !y3"
@@ -58,7 +59,7 @@ NOISE = {"Dataset1": (28, 700), "Dataset2": (0, 700), "Dataset3": (292, 700),  #
 def replay_file(env, data: Path, stem: str) -> dict[str, int]:
     base = stem.removesuffix("_noisy")
     t0 = time.perf_counter()
-    trajectories = trajlog.read(data / f"{stem}.txt")
+    trajectories = trajlog.read(log_path(data, stem))
     t_read = time.perf_counter() - t0
     print(f"\n{stem}.txt: {len(trajectories)} trajectories (read in {t_read:.2f} s)")
     print(f"  {'segment':<14} {'range':>10} {'mission':<11} {'accepted':>10} {'go on':>6} "
@@ -103,9 +104,10 @@ def main(argv=None) -> int:
     unknown = [s for s in args.files if s.removesuffix("_noisy") not in SEGMENTS]
     if unknown:
         parser.error(f"no missions known for {', '.join(unknown)} (known: {', '.join(SEGMENTS)})")
-    missing = [s for s in args.files if not (args.data / f"{s}.txt").is_file()]
+    missing = [s for s in args.files if not ((args.data / f"{s}.txt").is_file()
+                                               or (args.data / f"{s}.txt.gz").is_file())]
     if missing:
-        parser.error(f"not found in {args.data}: {', '.join(s + '.txt' for s in missing)}")
+        parser.error(f"not found in {args.data}: {', '.join(s + '.txt(.gz)' for s in missing)}")
     env = load("shopping_mall")
     print(f"replay under renew semantics, data: {args.data}, python {sys.version.split()[0]}")
     t0 = time.perf_counter()

@@ -34,12 +34,12 @@ __version__ = "0.1.0"
 MODULES: dict[str, str] = {
     "env": "core", "petri": "core", "nwn": "core", "guidance": "core",
     "trajlog": "data", "cases": "data", "generate": "data", "replay": "data",
-    "durations": "data", "authors": "data",
+    "durations": "data", "authors": "data", "mine": "data",
     "encoding": "detect", "model": "detect", "train": "detect", "detector_params": "detect",
     "baselines": "detect", "attribution": "detect", "localise": "detect", "oracle": "detect",
-    "conditioned": "detect",
+    "conditioned": "detect", "state": "detect", "team": "detect", "detectors": "detect",
     "config": "experiments", "pipeline": "experiments", "beyond": "experiments",
-    "report": "experiments", "plots": "experiments",
+    "report": "experiments", "plots": "experiments", "mining": "experiments",
 }
 
 __all__ = ["MODULES", "__version__", *MODULES]

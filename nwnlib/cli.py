@@ -182,7 +182,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def _model_config(spec: str | None):
-    from .detect.model import CONFIGS, ModelConfig
+    from .detect.detectors import NAMES as CONFIGS
+    from .detect.model import ModelConfig
 
     if spec is None:
         return CONFIGS["paper"]
@@ -207,21 +208,24 @@ def _cmd_train(args: argparse.Namespace) -> int:
     import dataclasses
 
     from .data import trajlog
-    from .detect import train
+    from .detect import detectors, train
 
     data = trajlog.read_dataset(args.data)
     tc = train.TrainConfig(seed=args.seed)
     if args.epochs is not None:
         tc = dataclasses.replace(tc, epochs=args.epochs)
-    result = train.fit(data.trajectories, data.y, _model_config(args.config), tc,
-                       progress=not args.quiet)
-    test = train.evaluate(result, data.trajectories, data.y)
+    config = _model_config(args.config)
+    if isinstance(config, detectors.TeamConfig) and args.epochs is not None:
+        config = dataclasses.replace(config, epochs=args.epochs)
+    result = detectors.fit(data.trajectories, data.y, config, tc, progress=not args.quiet)
+    p = detectors.trained(result).predict([data.trajectories[i] for i in result.split.test])
+    test = train.metrics([data.y[i] for i in result.split.test], p, result.threshold)
     extra = {"data": str(args.data), "dataset_hash": train.dataset_hash(data.trajectories),
              "test_indices": list(result.split.test), "test_metrics": test,
              "split": {"train": len(result.split.train), "val": len(result.split.val),
                        "test": len(result.split.test), "duplicates": result.split.duplicates,
                        "conflicts": result.split.conflicts}}
-    train.save_checkpoint(args.out, result, tc, extra)
+    detectors.save(args.out, result, tc, extra)
     trajlog.write_text_atomic(f"{args.out}.curves.csv", train.curves_csv(result.history))
     print(json.dumps({"test": test, "threshold": result.threshold, "best_epoch": result.best_epoch,
                       "epochs": len(result.history), "seconds": round(result.seconds, 2),
@@ -231,9 +235,10 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     from .data import trajlog
-    from .detect import train
+    from .detect import detectors, train
 
-    model, vocab, threshold, ck = train.load_checkpoint(args.model)
+    det = detectors.load(args.model)
+    ck = det.checkpoint
     data = trajlog.read_dataset(args.data)
     idx = list(range(len(data.trajectories)))
     if args.split == "test":
@@ -241,27 +246,26 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
             raise ValueError(f"--split test: {args.data} is not the dataset {args.model} was "
                              "trained on (use --split all)")
         idx = list(ck["extra"]["test_indices"])
-    p = train.predict(model, [data.trajectories[i] for i in idx], vocab)
-    print(json.dumps(train.metrics([data.y[i] for i in idx], p, threshold), indent=2))
+    p = det.predict([data.trajectories[i] for i in idx])
+    print(json.dumps(train.metrics([data.y[i] for i in idx], p, det.threshold), indent=2))
     return 0
 
 
 def _cmd_detect(args: argparse.Namespace) -> int:
     from .data import trajlog
-    from .detect import train
+    from .detect import detectors
 
-    model, vocab, threshold, _ = train.load_checkpoint(args.model)
+    det = detectors.load(args.model)
+    threshold = det.threshold
     trajs = trajlog.read(args.log)
-    p = train.predict(model, trajs, vocab)
+    p = det.predict(trajs)
     if not args.explain:
         print("index,score,label")
         for i, s in enumerate(p):
             print(f"{i},{s:.6f},{int(s >= threshold)}")
         return 0
-    from .detect.attribution import explain
-
     flagged = [i for i, s in enumerate(p) if s >= threshold]
-    blame = dict(zip(flagged, explain(model, [trajs[i] for i in flagged], vocab), strict=True))
+    blame = dict(zip(flagged, det.explain([trajs[i] for i in flagged]), strict=True))
     print("index,score,label,step,robot")  # step: 0-based log step of the highest blame
     for i, s in enumerate(p):
         where = f"{blame[i].step},r{blame[i].robot}" if i in blame else ","
@@ -277,6 +281,28 @@ def _cmd_authors_dataset(args: argparse.Namespace) -> int:
     segments = authors.preset(args.preset) if args.preset else authors.parse_segments(args.segments)
     out = authors.build(args.file, segments, args.out, source=args.preset or str(args.file))
     print(f"{out}: {sum(b - a for a, b, _, _ in segments)} trajectories", file=sys.stderr)
+    return 0
+
+
+def _cmd_mine(args: argparse.Namespace) -> int:
+    from .data import trajlog
+    from .data.mine import mine_dataset
+    from .ltl.learn import LearnParams
+
+    options = {k: v for k, v in (("budget", args.budget), ("max_size", args.max_size),
+                                 ("max_error", args.max_error), ("seed", args.seed))
+               if v is not None}
+    options.update(strict=args.strict, until=args.until)
+    try:
+        params = LearnParams(**options)
+    except ValueError as exc:
+        raise ValueError(f"--{str(exc).split(':')[0].replace('_', '-')}: {exc}") from None
+    result = mine_dataset(args.data, env=args.env, semantics=args.semantics, test=args.test,
+                          params=params)
+    text = json.dumps(result.as_dict(), indent=2) + "\n"
+    if args.out:
+        trajlog.write_text_atomic(args.out, text)
+    sys.stdout.write(text)
     return 0
 
 
@@ -362,7 +388,8 @@ def build_parser() -> argparse.ArgumentParser:
                                    "test metrics as JSON; writes MODEL and MODEL.curves.csv.")
     p.add_argument("--data", required=True, help="dataset directory (log + labels.csv)")
     p.add_argument("--config", help="paper (default), onehot, raw, mean_pool, reduced_heads, "
-                   "increased_heads, or a YAML file of ModelConfig keys")
+                   "increased_heads (the paper's detector and its ablations), team (step tokens "
+                   "of the team's state and timing, a GRU), or a YAML file of ModelConfig keys")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--epochs", type=int, help=f"maximum epochs ({TrainConfig().epochs})")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -383,6 +410,29 @@ def build_parser() -> argparse.ArgumentParser:
                    help="add the step and robot with the highest blame (gradient x input) of each "
                         "flagged trajectory (columns step,robot)")
     p.set_defaults(func=_cmd_detect)
+
+    p = sub.add_parser("mine", help="learn the mission (an LTLf formula) from labelled runs",
+                       description="Learn an LTLf formula that the normal runs (label 0) of a "
+                                   "dataset directory satisfy and its spurious runs (label 1) "
+                                   "violate: ordered visits, avoidances, guards and responses "
+                                   "combined by & and |. JSON on stdout: formula, size, seconds, "
+                                   "train counts (and test counts with --test).")
+    p.add_argument("--data", required=True, help="dataset directory (log + labels.csv)")
+    p.add_argument("--env", help="environment YAML or shipped name (default: the dataset's "
+                   "meta.json environment, else shopping_mall)")
+    p.add_argument("--semantics", choices=["post", "renew"],
+                   help="observation semantics (default: the dataset's, else post)")
+    p.add_argument("--test", help="dataset directory to test the learned formula on")
+    p.add_argument("--budget", type=float, help="search time in seconds (10); anytime")
+    p.add_argument("--max-size", type=int, help="largest formula, in syntax-tree nodes (80)")
+    p.add_argument("--max-error", type=float,
+                   help="share of the runs the formula may misclassify, for noisy labels (0)")
+    p.add_argument("--seed", type=int, help="seed of the held-out validation split (0)")
+    p.add_argument("--strict", action="store_true",
+                   help="also ordered visits with strict links, F(a & X F b)")
+    p.add_argument("--until", action="store_true", help="also ordered phases, a U (b U c)")
+    p.add_argument("--out", metavar="FILE.json", help="also write the JSON here")
+    p.set_defaults(func=_cmd_mine)
 
     p = sub.add_parser("authors-dataset", help="a dataset directory from an authors' log and "
                        "its label segments")

@@ -9,10 +9,12 @@ on the same validation and test runs, so the sizes differ only in the training d
 line per size on stdout, and all of them in ``--out`` (written atomically).
 
     python scripts/learning_curve.py --case sequentiality [--n 8000] [--sizes 1600,3200,6400]
-        [--layers 2,4] [--tables build/lowlevel] [--data DIR] [--scale full|smoke] [--out FILE]
+        [--family paper|team] [--layers 2,4] [--tables build/lowlevel] [--data DIR]
+        [--scale full|smoke] [--out FILE]
 
-``--layers`` trains every size with each number of encoder layers L (default: ``params.yaml``'s),
-so depth and data can be told apart.
+``--family team`` trains the team detector (``params.yaml``'s ``team``) instead of the paper's.
+``--layers`` trains every size with each number of layers L (default: ``params.yaml``'s), so
+depth and data can be told apart.
 
 ``--data DIR`` keeps the generated dataset there (and reuses it when it exists).
 """
@@ -29,6 +31,7 @@ import time
 from pathlib import Path
 
 from nwnlib import pipeline, train, trajlog
+from nwnlib.detect import detectors
 
 
 def subsets(train_idx, y, sizes, seed: int) -> list[tuple[int, ...]]:
@@ -54,7 +57,9 @@ def main(argv=None) -> int:
     ap.add_argument("--case", required=True)
     ap.add_argument("--n", type=int, default=8000, help="runs generated (half normal)")
     ap.add_argument("--sizes", default="1600,3200,6400", help="training-set sizes, comma-separated")
-    ap.add_argument("--layers", help="numbers of encoder layers, comma-separated (default: params')")
+    ap.add_argument("--family", default="paper", choices=list(pipeline.FAMILIES),
+                    help="the detector: the paper's (default) or the team detector")
+    ap.add_argument("--layers", help="numbers of layers, comma-separated (default: params')")
     ap.add_argument("--params", default="params.yaml")
     ap.add_argument("--scale", default="full", choices=["full", "smoke"])
     ap.add_argument("--tables", help="low-level duration tables (the lowlevel stage's build/lowlevel)")
@@ -67,7 +72,8 @@ def main(argv=None) -> int:
         raise ValueError(f"--sizes: expected comma-separated integers, got {a.sizes!r}") from None
     p = pipeline.load(a.params, a.scale)
     try:
-        layers = [int(v) for v in a.layers.split(",")] if a.layers else [p.model.layers]
+        base = pipeline.family_config(p, a.family)
+        layers = [int(v) for v in a.layers.split(",")] if a.layers else [base.layers]
     except ValueError:
         raise ValueError(f"--layers: expected comma-separated integers, got {a.layers!r}") from None
     if min(layers) < 1:
@@ -91,12 +97,13 @@ def main(argv=None) -> int:
             for L in layers]
     for size, sub, L in runs:
         t0 = time.perf_counter()
-        model = dataclasses.replace(p.model, layers=L)
-        r = train.fit(t, y, model, p.train, data_split=train.Split(sub, s.val, s.test))
-        p_test = train.predict(r.model, [t[i] for i in s.test], r.vocab)
+        model = dataclasses.replace(base, layers=L)
+        r = detectors.fit(t, y, model, p.train, data_split=train.Split(sub, s.val, s.test))
+        p_test = detectors.trained(r).predict([t[i] for i in s.test])
         m = train.metrics([y[i] for i in s.test], p_test, r.threshold)
         best = r.history[r.best_epoch - 1]
-        rows.append({"case": a.case, "n": a.n, "n_train": size, "layers": L, "val_n": len(s.val),
+        rows.append({"case": a.case, "family": a.family, "n": a.n, "n_train": size, "layers": L,
+                     "val_n": len(s.val),
                      "test_n": len(s.test), "best_epoch": r.best_epoch, "epochs": len(r.history),
                      "val_loss": round(best["val_loss"], 4),
                      "test": pipeline._rounded(m),

@@ -72,3 +72,91 @@ def test_unknown_command_is_usage_error():
     with pytest.raises(SystemExit) as exc:
         main(["frobnicate"])
     assert exc.value.code == 2
+
+
+# -- nwn mine ----------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def mined_data(tmp_path_factory):
+    from nwnlib.data.generate import generate
+
+    root = tmp_path_factory.mktemp("mine")
+    generate("sequentiality", 200, seed=0).write(root / "train")
+    generate("sequentiality", 100, seed=1).write(root / "test")
+    return root
+
+
+def test_mine_prints_and_writes_the_learned_formula(mined_data, tmp_path, capsys):
+    out = tmp_path / "mined.json"
+    assert main(["mine", "--data", str(mined_data / "train"), "--test", str(mined_data / "test"),
+                 "--budget", "20", "--out", str(out)]) == 0
+    got = json.loads(capsys.readouterr().out)
+    assert got == json.loads(out.read_text())
+    from nwnlib import ltl
+
+    f = ltl.parse(got["formula"])
+    assert str(f) == got["formula"] and got["size"] > 0 and got["seconds"] >= 0
+    assert set(got["train"]) == {"n", "tp", "fp", "fn", "tn", "accuracy", "f1"}
+    assert set(got["test"]) == {"n", "tp", "fp", "fn", "tn", "accuracy", "precision", "recall", "f1"}
+    assert got["train"]["n"] == 200 and got["test"]["n"] == 100
+    assert got["environment"] == "shopping_mall" and got["semantics"] == "post"
+    # the counts are the monitor's: recomputed here from the dataset
+    from nwnlib import env, trajlog
+    from nwnlib.data.mine import observation_traces
+    from nwnlib.ltl.learn import confusion
+
+    d = trajlog.read_dataset(mined_data / "test")
+    traces = observation_traces(d.trajectories, env.load("shopping_mall"), "post")
+    assert confusion(f, traces, d.y).as_dict() == got["test"]
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--env", "no_such_map"], "no_such_map"),
+    (["--max-error", "0.9"], "--max-error: max_error: expected in [0, 0.5)"),
+])
+def test_mine_bad_options_are_errors(mined_data, tmp_path, capsys, args, message):
+    out = tmp_path / "m.json"
+    assert main(["mine", "--data", str(mined_data / "train"), "--out", str(out), *args]) == 2
+    assert message in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_mine_unknown_semantics_is_a_usage_error(mined_data, capsys):
+    with pytest.raises(SystemExit) as info:
+        main(["mine", "--data", str(mined_data / "train"), "--semantics", "later"])
+    assert info.value.code == 2 and "--semantics" in capsys.readouterr().err
+
+
+def test_mine_needs_runs_of_both_labels_and_labels_that_cover_the_log(mined_data, tmp_path, capsys):
+    import shutil
+
+    one = tmp_path / "one"
+    shutil.copytree(mined_data / "train", one)
+    lines = (one / "labels.csv").read_text().splitlines()
+    header = lines[0].split(",")
+    col = header.index("label")
+    rows = [r.split(",") for r in lines[1:]]
+    for r in rows:
+        r[col] = "0"
+    (one / "labels.csv").write_text("\n".join([lines[0]] + [",".join(r) for r in rows]) + "\n")
+    out = tmp_path / "m.json"
+    assert main(["mine", "--data", str(one), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert str(one) in err and "no spurious run (label 1)" in err and not out.exists()
+    short = tmp_path / "short"
+    shutil.copytree(mined_data / "train", short)
+    (short / "labels.csv").write_text("\n".join(lines[:-1]) + "\n")
+    assert main(["mine", "--data", str(short), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "labels.csv" in err and "missing indices [199]" in err and not out.exists()
+
+
+def test_mine_names_a_log_that_does_not_fit_the_environment(mined_data, tmp_path, capsys):
+    import shutil
+
+    other = tmp_path / "other"
+    shutil.copytree(mined_data / "train", other)
+    text = (other / "trajectories.txt").read_text().replace("(y8)", "(y11)", 1)
+    (other / "trajectories.txt").write_text(text)
+    assert main(["mine", "--data", str(other)]) == 2
+    err = capsys.readouterr().err
+    assert "trajectories.txt" in err and "y11" in err and "shopping_mall" in err

@@ -152,7 +152,8 @@ def test_leaf_modules_import_nothing_of_the_project(module):
 
 @pytest.mark.parametrize("module", ["nwnlib.ltl", "nwnlib.core.petri", "nwnlib.core.nwn",
                                     "nwnlib.data.generate", "nwnlib.data.replay",
-                                    "nwnlib.experiments.config", "nwnlib.detect.oracle"])
+                                    "nwnlib.experiments.config", "nwnlib.detect.oracle",
+                                    "nwnlib.ltl.learn", "nwnlib.data.mine"])
 def test_formal_core_loads_no_simulator_or_learner(module):
     mods = loaded_after(module)
     assert not {"torch", "vmas", "ompl"} & {m.split(".")[0] for m in mods}
@@ -161,7 +162,9 @@ def test_formal_core_loads_no_simulator_or_learner(module):
 @pytest.mark.parametrize("module", ["nwnlib.detect.encoding", "nwnlib.detect.model",
                                     "nwnlib.detect.train", "nwnlib.detect.baselines",
                                     "nwnlib.data.authors", "nwnlib.detect.oracle",
-                                    "nwnlib.detect.conditioned", "nwnlib.detect.attribution"])
+                                    "nwnlib.detect.conditioned", "nwnlib.detect.attribution",
+                                    "nwnlib.detect.state", "nwnlib.detect.team",
+                                    "nwnlib.detect.detectors", "nwnlib.data.mine"])
 def test_learner_reads_logs_not_nets(module):
     mods = loaded_after(module)
     assert not DETECT_FORBIDDEN & mods

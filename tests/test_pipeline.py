@@ -23,7 +23,6 @@ from nwnlib.data.cases import CASES
 
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
-SHARED = ROOT.parent / "shared" / "data" / "authors" / "ShoppingMall"
 
 
 def _env(copy: Path) -> dict[str, str]:
@@ -57,8 +56,6 @@ def smoke_repo(tmp_path_factory) -> Path:
             stale.unlink()  # every figure must come from this run
     params = yaml.safe_load((copy / "params.yaml").read_text())
     params["scale"] = "smoke"
-    if SHARED.is_dir():
-        params["published"]["data"] = str(SHARED)
     (copy / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
     run = subprocess.run([str(BIN / "dvc"), "repro"], cwd=copy, env=_env(copy),
                          capture_output=True, text=True)
@@ -111,10 +108,9 @@ def test_smoke_monitor_is_exact_on_mission_cases(smoke_repo):
 
 def test_smoke_published_stage(smoke_repo):
     out = json.loads((smoke_repo / "figures" / "metrics" / "published.json").read_text())
-    assert out["available"] == SHARED.is_dir()
-    if out["available"]:
-        labels = {(r["dataset"], r["labels"]) for r in out["rows"]}
-        assert len(labels) == 8 + 4
+    assert out["available"]
+    labels = {(r["dataset"], r["labels"]) for r in out["rows"]}
+    assert len(labels) == 8 + 4
 
 
 def test_smoke_table2_and_the_choice_of_layers(smoke_repo):
@@ -291,3 +287,37 @@ def test_errors_by_variant_needs_one_prediction_per_run():
 
     with pytest.raises(ValueError, match="2 variants, 2 labels and 1 predictions"):
         report.errors_by_variant("x", ["normal", "spurious"], [0, 1], [0])
+
+
+def test_table1_stage_depends_on_every_train_and_mine_result():
+    """The table1 stage lists the metrics it reads by hand (dvc.yaml cannot derive them from a
+    foreach): every case's train and team results and every mined case's result."""
+    from nwnlib.experiments.config import load_params
+
+    params = load_params(ROOT / "params.yaml")
+    deps = yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"]["table1"]["deps"]
+    for kind, names in (("train", params.cases.names), ("train_team", params.cases.names),
+                        ("mine", params.mine.cases)):
+        prefix = f"figures/metrics/{kind}_"
+        listed = [d.removeprefix(prefix).removesuffix(".json") for d in deps if d.startswith(prefix)
+                  and not (kind == "train" and d.startswith("figures/metrics/train_team_"))]
+        assert listed == list(names), kind
+
+
+def test_smoke_mine_stages(smoke_repo):
+    from nwnlib.experiments.config import load_params
+
+    names = load_params(smoke_repo / "params.yaml").mine.cases
+    rows = list(csv.DictReader((smoke_repo / "figures" / "table1.csv").open()))
+    for r in rows:
+        if r["case"] in names:
+            m = json.loads((smoke_repo / "figures" / "metrics" / f"mine_{r['case']}.json").read_text())
+            assert float(r["mined_f1"]) == m["test"]["f1"] and r["mined_formula"] == m["formula"]
+            assert m["train"]["n"] == m["split"]["train"] + m["split"]["val"]
+            assert m["efficiency"] and {e["runs"] for e in m["efficiency"]} <= {10, 20, 50}
+        else:
+            assert r["mined_f1"] == "" and r["mined_formula"] == ""
+    mined = list(csv.DictReader((smoke_repo / "figures" / "mined.csv").open()))
+    assert [r["case"] for r in mined] == list(names)
+    out = json.loads((smoke_repo / "figures" / "metrics" / "mine_published.json").read_text())
+    assert out["available"] and len(out["rows"]) == 8 + 4

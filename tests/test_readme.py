@@ -28,4 +28,4 @@ def test_readme_quick_start_runs(tmp_path, monkeypatch):
         assert test.examples, f"README block {i} holds no example"
         result = runner.run(test, out=lambda s: print(s, end=""))
         assert result.failed == 0, f"README block {i}: {result.failed} failing examples"
-    assert (tmp_path / "data" / "forbidden_zone" / "labels.csv").is_file()
+    assert (tmp_path / "data" / "sequentiality" / "labels.csv").is_file()

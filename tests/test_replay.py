@@ -2,7 +2,7 @@
 
 The samples in ``tests/data/authors/`` are unchanged whole-trajectory excerpts of the authors'
 ShoppingMall files (provenance and sha256 in ``tests/data/README.md``). The missions are the ones
-recovered from the authors' nets (``/work/shared/data/authors/NOTES.md``): under the ``renew``
+recovered from the authors' nets (``data/authors/NOTES.md``): under the ``renew``
 observation rule every sample replays 100 % against the mission that produced it.
 """
 
@@ -21,7 +21,7 @@ from nwnlib.data.replay import replay, replay_one, to_csv_rows
 
 DATA = Path(__file__).parent / "data"
 AUTHORS = DATA / "authors"
-SOURCE = Path(__file__).resolve().parents[2] / "shared" / "data" / "authors" / "ShoppingMall"
+SOURCE = Path(__file__).resolve().parents[1] / "data" / "authors" / "ShoppingMall"   # vendored
 ENV = load("shopping_mall")
 
 PHI = "G(!y7 & !y8 & !y9 & !y10)"
@@ -76,12 +76,11 @@ def test_samples_present_and_recorded():
 
 
 def test_samples_are_unchanged_slices_of_the_source():
-    """Where the shared data are present, each sample is a block-aligned slice of its file."""
+    """Each sample is a block-aligned slice of its (vendored) file."""
+    import gzip
+
     for p in SAMPLES:
-        src = SOURCE / f"{p.stem.split('_')[0]}.txt"
-        if not src.is_file():  # a clone without /work/shared: the sha256 test covers the bytes
-            continue
-        data = src.read_bytes()
+        data = gzip.decompress((SOURCE / f"{p.stem.split('_')[0]}.txt.gz").read_bytes())
         blocks = [b + b"\n\n" for b in data[:-2].split(b"\n\n")]
         a, b = map(int, p.stem.split("_")[2].split("-"))
         assert b"".join(blocks[a:b + 1]) == p.read_bytes(), p.name

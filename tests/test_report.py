@@ -107,9 +107,14 @@ def test_readme_sync_replaces_only_the_marked_blocks(tmp_path):
 
 
 def test_readme_tables_are_the_committed_figures():
-    stale = report.readme_sync(ROOT / "README.md", ROOT / "figures", check=True)
-    assert stale == [], f"README tables differ from figures/: {stale} (run `make readme-tables`)"
+    """The README's and docs/'s tables are the committed figures/NAME.md (make readme-tables)."""
+    pages = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+    for page in pages:
+        stale = report.readme_sync(page, ROOT / "figures", check=True)
+        assert stale == [], f"{page.name}: tables differ from figures/: {stale} (make readme-tables)"
     assert "<!-- table:table1 -->" in (ROOT / "README.md").read_text()
+    marked = {m["name"] for p in pages for m in report._MARKER.finditer(p.read_text())}
+    assert {"table1", "mined", "table2", "published", "published_team"} <= marked
 
 
 def test_params_yaml_loads_and_smoke_shrinks_every_size():

@@ -1,5 +1,6 @@
 """The research scripts under ``scripts/``: ``learning_curve.py`` (the detector trained on
-growing, balanced subsets of one generated dataset, tested on the same runs)."""
+growing, balanced subsets of one generated dataset, tested on the same runs) and
+``capacity_anomaly.py`` (two halves that differ only in the places' capacities)."""
 
 from __future__ import annotations
 
@@ -20,6 +21,7 @@ def _load(name: str):
 
 
 lc = _load("learning_curve")
+cap = _load("capacity_anomaly")
 
 
 def test_subsets_are_nested_balanced_and_seeded():
@@ -97,3 +99,31 @@ def test_learning_curve_names_a_malformed_layers_flag(tmp_path, layers, message)
         lc.main(["--case", "forbidden_zone", "--n", "60", "--layers", layers, "--scale", "smoke",
                  "--params", str(ROOT / "params.yaml"), "--data", str(tmp_path / "d")])
     assert not (tmp_path / "d").exists()
+
+
+def test_learning_curve_trains_the_team_detector(tmp_path, capsys):
+    data = tmp_path / "data"
+    args = ["--case", "forbidden_zone", "--n", "60", "--sizes", "16,32", "--scale", "smoke",
+            "--params", str(ROOT / "params.yaml"), "--data", str(data), "--family", "team"]
+    assert lc.main(args) == 0
+    rows = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert [(r["family"], r["n_train"], r["layers"]) for r in rows] == [("team", 16, 1), ("team", 32, 1)]
+    assert lc.main([*args[:-1], "paper", "--sizes", "16"]) == 0
+    (paper,) = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert paper["family"] == "paper" and paper["layers"] == 2
+    assert paper["val_loss"] != rows[0]["val_loss"]
+
+
+def test_capacity_anomaly_halves_differ_only_in_capacities():
+    from nwnlib.core.env import load
+    from nwnlib.data.cases import get
+
+    base = load("office_floor")
+    tight, loose = cap.with_capacity(base, 1), cap.with_capacity(base, 4)
+    assert tight.places == loose.places == base.places and tight.moves == base.moves
+    assert tight.capacities["p1"] == 4 and tight.capacities["p5"] == 1   # p1: the 4 robots' start
+    assert set(loose.capacities.values()) == {4}
+    runs = cap.normal_runs(get("sequentiality"), tight, 10, seed=0)
+    assert len(runs) == 10 and not any(cap.crowded(t, base) for t in runs)   # capacity 1 holds
+    crowded = cap.normal_runs(get("sequentiality"), loose, 10, seed=1)
+    assert sum(cap.crowded(t, base) for t in crowded) >= 5

@@ -1,7 +1,8 @@
 """Tests of ``nwnlib.data.trajlog``: the authors' trajectory log and the dataset directory (DESIGN.md §5).
 
 The samples under ``tests/data/authors/`` are unchanged excerpts of the authors' published logs
-(provenance in ``tests/data/README.md``); the full files are read from ``../shared`` when present.
+(provenance in ``tests/data/README.md``); the full files are the repository's vendored copies
+(``data/authors/``).
 The authors' own action regex is re-stated here as an independent oracle for what we write.
 """
 
@@ -22,7 +23,7 @@ from nwnlib import trajlog
 from nwnlib.data.trajlog import Action, Duration, TrajlogError
 
 DATA = Path(__file__).resolve().parent / "data" / "authors"
-SHARED = Path(__file__).resolve().parents[2] / "shared" / "data" / "authors" / "ShoppingMall"
+SHARED = Path(__file__).resolve().parents[1] / "data" / "authors" / "ShoppingMall"   # vendored
 SAMPLES = ["Dataset1_first300.txt", "Dataset1_noisy_first300.txt", "Testset4_noisy.txt"]
 GOOD = "r4(5):p9(y4),p6(y3)"  # 19 characters; column k below is the k-th character (1-based)
 
@@ -71,15 +72,15 @@ def as_oracle(trajectories) -> list[list[list[tuple]]]:
 
 # -- the authors' files ------------------------------------------------------------------------
 def test_every_published_file_parses():
-    if not SHARED.is_dir():
-        pytest.skip(f"the authors' full datasets are not present at {SHARED}")
-    files = sorted(f for f in SHARED.glob("*.txt") if f.name != "README.txt")
+    import gzip
+
+    files = sorted(SHARED.glob("*.txt.gz"))
     assert len(files) == 32
     for f in files:
         trajs = trajlog.read(f)
         assert len(trajs) == (2000 if f.name.startswith("Dataset") else 300), f.name
         assert list(trajlog.iter_read(f)) == trajs, f.name
-        assert trajlog.dumps(trajs) == f.read_text(encoding="utf-8"), f.name
+        assert trajlog.dumps(trajs) == gzip.decompress(f.read_bytes()).decode("utf-8"), f.name
 
 
 @pytest.mark.parametrize("name", SAMPLES)

@@ -1,7 +1,8 @@
 """The paper authors' published datasets: their label segments, as dataset directories.
 
-The published logs (``../shared/data/authors/ShoppingMall/``) come with labels as index ranges
-in a README; ``NOTES.md`` beside them lists them per file. :data:`PRESETS` holds those ranges
+The published logs (vendored in the repository under ``data/authors/ShoppingMall/``, gzipped, with
+their provenance in ``data/authors/README.md``) come with labels as index ranges in a README;
+``data/authors/NOTES.md`` lists them per file. :data:`PRESETS` holds those ranges
 (0-based, end exclusive, in file order). Slow and fast segments run the normal mission with
 other durations: execution anomalies, labelled spurious (1) here as in the paper.
 :func:`build` turns a log and its segments into a dataset directory (DESIGN.md §5).
@@ -16,10 +17,10 @@ from pathlib import Path
 
 from . import trajlog
 
-__all__ = ["MISSIONS", "PRESETS", "Segment", "build", "parse_segments", "preset"]
+__all__ = ["MISSIONS", "PRESETS", "Segment", "build", "log_path", "parse_segments", "preset"]
 
 # The normal missions of the published ShoppingMall files (DatasetK: K), recovered from the authors'
-# nets (../shared/data/authors/NOTES.md "Missions behind the files"); the others' are not known.
+# nets (data/authors/NOTES.md "Missions behind the files"); the others' are not known.
 MISSIONS = {
     "1": "F(y8 & F(y7 & F y5)) & G(!y10 & !y9 & !y6)",
     "2": "F(y3 & F(y2 & F(y6 & F(y5 & F y1)))) & G(!y10 & !y9 & !y8 & !y7) & G(y1 -> y5)",
@@ -47,6 +48,21 @@ for _k in ("1", "2", "3", "4", "5", "6", "7_1", "7_2"):
     for _suffix in ("", "_noisy"):
         PRESETS[f"ShoppingMall/Dataset{_k}{_suffix}"] = _d
         PRESETS[f"ShoppingMall/Testset{_k}{_suffix}"] = _t
+
+
+def log_path(directory: str | os.PathLike, name: str) -> Path:
+    """The log ``name`` (``Dataset1_noisy``) in ``directory``: ``name.txt``, else the gzipped
+    ``name.txt.gz`` the repository keeps; an error naming both when neither exists.
+
+    >>> import tempfile; d = Path(tempfile.mkdtemp()); _ = (d / "A.txt.gz").write_bytes(b"")
+    >>> log_path(d, "A").name
+    'A.txt.gz'
+    """
+    d = Path(directory)
+    for candidate in (d / f"{name}.txt", d / f"{name}.txt.gz"):
+        if candidate.is_file():
+            return candidate
+    raise FileNotFoundError(f"no {name}.txt or {name}.txt.gz in {d}")
 
 
 def preset(name: str) -> list[Segment]:

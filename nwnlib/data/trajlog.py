@@ -310,8 +310,18 @@ def iter_read(path: str | os.PathLike) -> Iterator[Trajectory]:
     [2]
     """
     p = os.fspath(path)
-    with open(p, "rb") as fh:
+    with _open(p) as fh:
         yield from _iter_lines((_decode(raw, p, n) for n, raw in enumerate(fh, 1)), p)
+
+
+def _open(path: str):
+    """The file's bytes, gunzipped where the name ends in ``.gz`` (the repository keeps the
+    authors' logs compressed)."""
+    if path.endswith(".gz"):
+        import gzip
+
+        return gzip.open(path, "rb")
+    return open(path, "rb")
 
 
 def _decode(data: bytes, path: str, first_line: int = 1) -> str:
@@ -339,7 +349,7 @@ def _gc_paused() -> Iterator[None]:
 
 
 def read(path: str | os.PathLike) -> list[Trajectory]:
-    """Read every trajectory of a log file.
+    """Read every trajectory of a log file (gzip-compressed when its name ends in ``.gz``).
 
     >>> import tempfile, os; d = tempfile.mkdtemp(); f = os.path.join(d, "log.txt")
     >>> _ = open(f, "w").write("r1(7):p9(y4),p6(y3)-r2(6):p9(y4),p8(y8)\\n\\nr1(5):p9(y4),p6(y3)\\n")
@@ -347,8 +357,14 @@ def read(path: str | os.PathLike) -> list[Trajectory]:
     (2, 1, 8)
     """
     p = os.fspath(path)
-    with open(p, "rb") as fh:
-        return loads(_decode(fh.read(), p), p)
+    try:
+        with _open(p) as fh:
+            data = fh.read()
+    except (OSError, EOFError) as exc:
+        if isinstance(exc, FileNotFoundError):
+            raise
+        raise TrajlogError(p, None, None, f"cannot read the file: {exc}") from None
+    return loads(_decode(data, p), p)
 
 
 def loads(text: str, path: str = "<string>") -> list[Trajectory]:

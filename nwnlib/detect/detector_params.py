@@ -1,8 +1,10 @@
-"""Configurations of the detector (``params.yaml`` sections ``model`` and ``train``; no torch).
+"""Configurations of the detectors (``params.yaml`` sections ``model``, ``team`` and ``train``;
+no torch).
 
 :class:`ModelConfig` is the architecture of ``model.Detector`` (paper §III-E), :data:`CONFIGS`
-the named configurations including the paper's ablations (Table "Embedding Methods"), and
-:class:`TrainConfig` the optimisation of ``train.fit``.
+the named configurations including the paper's ablations (Table "Embedding Methods"),
+:class:`TeamConfig` the ``team`` detector's (``team.TeamDetector``, beyond the paper), and
+:class:`TrainConfig` the optimisation both train with.
 """
 
 from __future__ import annotations
@@ -10,7 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 from typing import Literal
 
-__all__ = ["ABLATIONS", "CONFIGS", "ModelConfig", "TrainConfig", "ablated"]
+__all__ = ["ABLATIONS", "CONFIGS", "ModelConfig", "TeamConfig", "TrainConfig", "ablated"]
 
 
 @dataclass(frozen=True)
@@ -56,6 +58,30 @@ def ablated(base: ModelConfig, name: str) -> ModelConfig:
 
 CONFIGS: dict[str, ModelConfig] = {"paper": ModelConfig(),
                                    **{k: ablated(ModelConfig(), k) for k in ABLATIONS}}
+
+
+@dataclass(frozen=True)
+class TeamConfig:
+    """The ``team`` detector (``params.yaml`` section ``team``): step tokens of the team's
+    state and timing, a GRU over the steps."""
+
+    d_model: int = 128
+    layers: int = 1
+    place_dim: int = 16          # embedding of each robot's place
+    dropout: float = 0.1
+    head_hidden: int = 64
+    lr: float = 3e-3             # Adam (the train section's lr is the paper model's)
+    epochs: int = 60             # at most (the train section's are the paper model's)
+    patience: int = 10           # early stopping on the validation loss
+    permute: bool = True         # training: the robot slots of each batch in a random order
+    seen: bool = True            # tokens also carry the labels observed so far
+
+    def __post_init__(self) -> None:
+        for k in ("d_model", "layers", "place_dim", "head_hidden", "epochs", "patience"):
+            if getattr(self, k) < 1:
+                raise ValueError(f"{k} must be at least 1, got {getattr(self, k)}")
+        if not 0 <= self.dropout < 1 or not self.lr > 0:
+            raise ValueError(f"dropout must be in [0, 1) and lr > 0, got {self.dropout}, {self.lr}")
 
 
 @dataclass(frozen=True)

@@ -316,39 +316,29 @@ def predict(model: Detector, trajectories: Sequence[Trajectory], vocab: Vocabula
 
 
 def metrics(y: Sequence[int], p: Sequence[float], threshold: float) -> dict[str, float]:
-    """Accuracy, precision, recall, F1, ROC AUC and the confusion counts (label 1 = spurious)."""
+    """Accuracy, precision, recall, F1, ROC AUC and the confusion counts (label 1 = spurious),
+    by scikit-learn (``sklearn.metrics``; precision/recall/F1 0 where undefined, ROC AUC NaN
+    with one class only).
+
+    >>> m = metrics([0, 0, 1, 1], [0.1, 0.6, 0.4, 0.9], 0.5)
+    >>> m["f1"], m["roc_auc"], (m["tp"], m["fp"], m["fn"], m["tn"])
+    (0.5, 0.75, (1, 1, 1, 1))
+    """
+    from sklearn.metrics import confusion_matrix, precision_recall_fscore_support, roc_auc_score
+
     y, p = np.asarray(y, dtype=int), np.asarray(p, dtype=float)
-    pred = p >= threshold
-    tp = int(((pred == 1) & (y == 1)).sum())
-    fp = int(((pred == 1) & (y == 0)).sum())
-    fn = int(((pred == 0) & (y == 1)).sum())
-    tn = int(((pred == 0) & (y == 0)).sum())
+    pred = (p >= threshold).astype(int)
     n = len(y)
-    prec = tp / (tp + fp) if tp + fp else 0.0
-    rec = tp / (tp + fn) if tp + fn else 0.0
-    f1 = 2 * prec * rec / (prec + rec) if prec + rec else 0.0
+    tn, fp, fn, tp = (int(v) for v in confusion_matrix(y, pred, labels=[0, 1]).ravel()) if n else (0,) * 4
+    if n:
+        prec, rec, f1, _ = precision_recall_fscore_support(y, pred, labels=[1], average=None,
+                                                           zero_division=0)
+        prec, rec, f1 = float(prec[0]), float(rec[0]), float(f1[0])
+    else:
+        prec = rec = f1 = 0.0
+    auc = float(roc_auc_score(y, p)) if len(set(y.tolist())) == 2 else float("nan")
     return {"accuracy": (tp + tn) / n if n else 0.0, "precision": prec, "recall": rec, "f1": f1,
-            "roc_auc": _auc(y, p), "n": n, "tp": tp, "fp": fp, "fn": fn, "tn": tn}
-
-
-def _auc(y: np.ndarray, p: np.ndarray) -> float:
-    """ROC AUC by the rank statistic (ties count one half); NaN with one class only."""
-    pos, neg = p[y == 1], p[y == 0]
-    if len(pos) == 0 or len(neg) == 0:
-        return float("nan")
-    order = np.argsort(np.concatenate([pos, neg]), kind="mergesort")
-    values = np.concatenate([pos, neg])[order]
-    ranks = np.empty(len(values))
-    i = 0
-    while i < len(values):  # average ranks over ties
-        j = i
-        while j + 1 < len(values) and values[j + 1] == values[i]:
-            j += 1
-        ranks[i:j + 1] = (i + j) / 2 + 1
-        i = j + 1
-    r = np.empty(len(values))
-    r[order] = ranks
-    return float((r[:len(pos)].sum() - len(pos) * (len(pos) + 1) / 2) / (len(pos) * len(neg)))
+            "roc_auc": auc, "n": n, "tp": tp, "fp": fp, "fn": fn, "tn": tn}
 
 
 def evaluate(result: TrainResult, trajectories: Sequence[Trajectory], y: Sequence[int],
@@ -381,6 +371,9 @@ def load_checkpoint(path: str | os.PathLike) -> tuple[Detector, Vocabulary, floa
     except Exception as exc:  # noqa: BLE001 - torch raises many types for a bad file
         raise ValueError(f"{path}: not a detector checkpoint ({type(exc).__name__}: {exc})") from None
     if not isinstance(ck, dict) or ck.get("format") != "nwnlib-detector-1":
+        if isinstance(ck, dict) and ck.get("format") == "nwnlib-team-1":
+            raise ValueError(f"{path}: a team detector checkpoint, not the paper detector's "
+                             "(load it with detectors.load or team.load_checkpoint)")
         raise ValueError(f"{path}: not a detector checkpoint (format {ck.get('format')!r})"
                          if isinstance(ck, dict) else f"{path}: not a detector checkpoint")
     vocab = Vocabulary.from_dict(ck["vocab"])

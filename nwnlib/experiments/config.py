@@ -17,12 +17,14 @@ from typing import Any, Literal, TypeVar, get_args, get_origin, get_type_hints
 import yaml
 
 from ..data.generate import GeneratorParams, LowLevelParams
-from ..detect.detector_params import ModelConfig, TrainConfig
+from ..detect.detector_params import ModelConfig, TeamConfig, TrainConfig
 from ..lowlevel.params import SimulationParams
+from ..ltl.learn import LearnParams
 
 __all__ = ["AblationParams", "BeyondParams", "CasesParams", "ConfigError", "EnvironmentParams",
-           "GeneratorParams", "LowLevelParams", "ModelConfig", "Params", "PublishedParams",
-           "SimulationParams", "SmokeParams", "TrainConfig", "from_mapping", "load_params", "scaled"]
+           "GeneratorParams", "LearnParams", "LowLevelParams", "MineParams", "ModelConfig", "Params",
+           "PublishedParams", "SimulationParams", "SmokeParams", "TeamConfig", "TrainConfig",
+           "from_mapping", "load_params", "scaled"]
 
 T = TypeVar("T")
 
@@ -94,10 +96,11 @@ class AblationParams:
 
 @dataclass(frozen=True)
 class PublishedParams:
-    """``published``: the authors' ShoppingMall files (a path relative to the repository root;
-    the stage reports their absence and does nothing when it does not exist)."""
+    """``published``: the authors' ShoppingMall files (a path relative to the repository root,
+    where they are vendored; the stages report their absence and do nothing when it does not
+    exist)."""
 
-    data: str = "../shared/data/authors/ShoppingMall"
+    data: str = "data/authors/ShoppingMall"
     datasets: tuple[str, ...] = ("1", "2", "3", "4", "5", "6", "7_1", "7_2")
     relabel: tuple[str, ...] = ("1", "2", "3", "6")  # the files whose normal mission is known
 
@@ -130,6 +133,41 @@ class BeyondParams:
 
 
 @dataclass(frozen=True)
+class MineParams:
+    """``mine``: the mission learner on Table I's mission cases and the published files
+    (notebooks 09-11)."""
+
+    learner: LearnParams = field(default_factory=LearnParams)
+    cases: tuple[str, ...] = ("forbidden_zone", "sequentiality", "mutual_exclusion",
+                              "conditional_access", "simultaneity", "recurrency")
+    fresh_runs: int = 10_000        # fresh generated runs of both missions per case
+    fresh_seed: int = 1             # their dataset seed (the cases' datasets use `seed`)
+    sizes: tuple[int, ...] = (10, 20, 50, 100, 200, 400, 1600)   # sample-efficiency curve
+    seeds: int = 5                  # subsets per size
+    noise: float = 0.05             # share of training and validation labels flipped
+    noise_max_error: float = 0.08   # the learner's error budget on those labels
+    published_max_error: float = 0.1   # on the published files' README labels (label noise)
+    published_max_conj: int = 4     # Dataset3's mission is one conjunction of four labels
+
+    def __post_init__(self) -> None:
+        from ..data.cases import CASES
+
+        for name in self.cases:
+            if name not in CASES or CASES[name].kind != "mission":
+                raise ValueError(f"cases: {name!r} is not a mission case "
+                                 f"({', '.join(c for c in CASES if CASES[c].kind == 'mission')})")
+        if self.fresh_runs < 2 or self.fresh_runs % 2:
+            raise ValueError(f"fresh_runs must be an even number >= 2, got {self.fresh_runs}")
+        if not self.sizes or min(self.sizes) < 2:
+            raise ValueError(f"sizes must be numbers of runs >= 2, got {list(self.sizes)}")
+        if self.seeds < 1:
+            raise ValueError(f"seeds must be at least 1, got {self.seeds}")
+        for k in ("noise", "noise_max_error", "published_max_error"):
+            if not 0 <= getattr(self, k) < 0.5:
+                raise ValueError(f"{k} must be in [0, 0.5), got {getattr(self, k)}")
+
+
+@dataclass(frozen=True)
 class SmokeParams:
     """``smoke``: what ``scale: smoke`` shrinks (the same graph at toy scale)."""
 
@@ -155,11 +193,13 @@ class Params:
     generator: GeneratorParams = field(default_factory=GeneratorParams)
     lowlevel: SimulationParams = field(default_factory=SimulationParams)
     model: ModelConfig = field(default_factory=ModelConfig)
+    team: TeamConfig = field(default_factory=TeamConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
     cases: CasesParams = field(default_factory=CasesParams)
     ablation: AblationParams = field(default_factory=AblationParams)
     published: PublishedParams = field(default_factory=PublishedParams)
     beyond: BeyondParams = field(default_factory=BeyondParams)
+    mine: MineParams = field(default_factory=MineParams)
     smoke: SmokeParams = field(default_factory=SmokeParams)
 
     @property
@@ -172,8 +212,8 @@ def scaled(params: Params) -> Params:
     """``params`` with the ``smoke`` sizes applied when ``scale`` is ``smoke`` (else unchanged).
 
     >>> p = scaled(Params(scale="smoke"))
-    >>> p.cases.n, p.train.epochs, p.lowlevel.repeats
-    (40, 2, 2)
+    >>> p.cases.n, p.train.epochs, p.lowlevel.repeats, p.mine.fresh_runs
+    (40, 2, 2, 40)
     >>> scaled(Params(scale="full")).cases.n
     2000
     """
@@ -184,11 +224,13 @@ def scaled(params: Params) -> Params:
         params, cases=dataclasses.replace(params.cases, n=s.n),
         train=dataclasses.replace(params.train, epochs=min(s.epochs, params.train.epochs),
                                   threads=s.threads),
+        team=dataclasses.replace(params.team, epochs=min(s.epochs, params.team.epochs)),
         ablation=dataclasses.replace(params.ablation, epochs=min(s.epochs, params.ablation.epochs)),
         beyond=dataclasses.replace(params.beyond, held_out_n=s.n, cross_n=s.n,
                                    conditioned_epochs=min(s.epochs, params.beyond.conditioned_epochs)),
         lowlevel=dataclasses.replace(params.lowlevel, repeats=s.repeats,
-                                     planner_iterations=s.planner_iterations))
+                                     planner_iterations=s.planner_iterations),
+        mine=dataclasses.replace(params.mine, fresh_runs=s.n, seeds=min(2, params.mine.seeds)))
 
 
 def from_mapping(cls: type[T], data: Any, source: str = "<params>", key: str = "") -> T:

@@ -118,18 +118,30 @@ def monitor_scores(data: trajlog.Dataset, indices) -> tuple[np.ndarray, float]:
 
 
 def _inference_speed(result, trajectories) -> float:
-    from ..detect import train
+    from ..detect import detectors
 
-    train.predict(result.model, trajectories[:64], result.vocab)  # warm-up
+    det = detectors.trained(result)
+    det.predict(trajectories[:64])  # warm-up
     t0 = time.perf_counter()
-    train.predict(result.model, trajectories, result.vocab)
+    det.predict(trajectories)
     return len(trajectories) / max(time.perf_counter() - t0, 1e-9)
 
 
 def _fit(params: Params, trajectories, y, config, progress: bool):
-    from ..detect import train
+    from ..detect import detectors
 
-    return train.fit(trajectories, y, config, params.train, progress=progress)
+    return detectors.fit(trajectories, y, config, params.train, progress=progress)
+
+
+FAMILIES = ("paper", "team")
+
+
+def family_config(params: Params, family: str):
+    """The detector configuration of ``family``: ``paper`` (params.yaml ``model``) or ``team``
+    (params.yaml ``team``)."""
+    if family not in FAMILIES:
+        raise ValueError(f"unknown detector family {family!r} (families: {', '.join(FAMILIES)})")
+    return params.model if family == "paper" else params.team
 
 
 def _validation(result) -> dict[str, float]:
@@ -139,19 +151,21 @@ def _validation(result) -> dict[str, float]:
 
 
 def train_case(params: Params, case: str, data_dir: str | Path, model_path: str | Path,
-               progress: bool = False) -> dict[str, Any]:
-    """Train the detector of ``case`` on its dataset; evaluate it, the monitor and the baseline
-    on the test split; save the checkpoint (with its curves as ``<model>.curves.csv``)."""
-    from ..detect import train
+               progress: bool = False, family: str = "paper") -> dict[str, Any]:
+    """Train the detector of ``case`` (``family``: the paper's, or the team detector) on its
+    dataset; evaluate it, the monitor and the baseline on the test split; save the checkpoint
+    (with its curves as ``<model>.curves.csv``)."""
+    from ..detect import detectors, train
     from ..detect.baselines import BagOfTransitions
 
     data = trajlog.read_dataset(data_dir)
     y = data.y
-    result = _fit(params, data.trajectories, y, params.model, progress)
+    config = family_config(params, family)
+    result = _fit(params, data.trajectories, y, config, progress)
     test_idx = list(result.split.test)
     test_trajs = [data.trajectories[i] for i in test_idx]
     y_test = [y[i] for i in test_idx]
-    p_test = train.predict(result.model, test_trajs, result.vocab)
+    p_test = detectors.trained(result).predict(test_trajs)
     test = train.metrics(y_test, p_test, result.threshold)
     p_mon, mon_speed = monitor_scores(data, test_idx)
     bag = BagOfTransitions(params.seed).fit([data.trajectories[i] for i in result.split.train],
@@ -162,12 +176,12 @@ def train_case(params: Params, case: str, data_dir: str | Path, model_path: str 
     extra = {"data": str(data_dir), "dataset_hash": train.dataset_hash(data.trajectories),
              "test_indices": test_idx, "test_metrics": test, "split": split, "case": case}
     Path(model_path).parent.mkdir(parents=True, exist_ok=True)
-    train.save_checkpoint(model_path, result, params.train, extra)
+    detectors.save(model_path, result, params.train, extra)
     trajlog.write_text_atomic(f"{model_path}.curves.csv", train.curves_csv(result.history))
     return {"case": case, "n": len(y), "split": split, "model": _rounded(test),
             "monitor": _rounded(train.metrics(y_test, p_mon, 0.5)),
             "bag_of_transitions": _rounded(train.metrics(y_test, p_bag, 0.5)),
-            "threshold": round(float(result.threshold), 4), "layers": params.model.layers,
+            "threshold": round(float(result.threshold), 4), "layers": config.layers,
             "epochs": len(result.history), "best_epoch": result.best_epoch,
             "validation": _validation(result), "train_seconds": round(result.seconds, 1),
             "model_traj_per_s": round(_inference_speed(result, test_trajs)),
@@ -298,21 +312,22 @@ def published_files(params: Params, root: str | Path = ".") -> dict[str, tuple[l
     data = data if data.is_absolute() else Path(root) / data
     if not data.is_dir():
         return None
-    return {name: _limited(trajlog.read(data / f"{name}.txt"),
+    return {name: _limited(trajlog.read(authors.log_path(data, name)),
                            authors.preset(f"ShoppingMall/{name}"), params.published_limit)
             for k in params.published.datasets for name in (f"Dataset{k}_noisy", f"Testset{k}_noisy")}
 
 
 def published(params: Params, root: str | Path = ".", progress: bool = False,
-              files: dict[str, tuple[list, list]] | None = None) -> dict[str, Any]:
+              files: dict[str, tuple[list, list]] | None = None,
+              family: str = "paper") -> dict[str, Any]:
     """The detector trained on each published DatasetK_noisy (held-out 10 %) and tested on
     TestsetK_noisy, with README labels (``readme``) and, where the mission is known, labels
     recomputed by replay (``replay``). ``{"available": False, ...}`` when the data is absent.
     ``files`` (from :func:`published_files`) saves reading them again. Where the replay gives a
     file and its test set the README's labels (Dataset2), the README's fit is reported for both
     (training is deterministic: a second fit would be the same); ``fit_of`` names the labels
-    each row's model was trained on."""
-    from ..detect import train
+    each row's model was trained on. ``family``: the paper's detector or the team detector."""
+    from ..detect import detectors, train
 
     files = files if files is not None else published_files(params, root)
     if files is None:
@@ -332,9 +347,12 @@ def published(params: Params, root: str | Path = ".", progress: bool = False,
             if same is not None:  # the replay agrees with the README: the fit would be the same
                 rows.append({**same, "labels": labels, "fit_of": same["labels"]})
                 continue
-            result = _fit(params, trajs, y, params.model, progress)
-            held = train.evaluate(result, trajs, y)
-            p = train.predict(result.model, tests, result.vocab)
+            result = _fit(params, trajs, y, family_config(params, family), progress)
+            det = detectors.trained(result)
+            held_idx = list(result.split.test)
+            held = train.metrics([y[i] for i in held_idx], det.predict([trajs[i] for i in held_idx]),
+                                 result.threshold)
+            p = det.predict(tests)
             rows.append({"dataset": f"Dataset{k}_noisy", "labels": labels, "n": len(y),
                          "spurious": int(sum(y)), "test_n": len(y_test),
                          "test_spurious": int(sum(y_test)),

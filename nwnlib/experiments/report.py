@@ -50,19 +50,26 @@ ABLATION_NAMES = {"onehot": "Simple (one-hot) embedding", "raw": "Raw embedding"
 
 TABLE1_COLUMNS = ("case", "accuracy", "precision", "recall", "f1", "roc_auc", "n",
                   "paper_accuracy", "paper_precision", "paper_recall", "paper_f1",
-                  "monitor_accuracy", "monitor_precision", "monitor_recall", "monitor_f1")
+                  "monitor_accuracy", "monitor_precision", "monitor_recall", "monitor_f1",
+                  "team_f1", "team_roc_auc", "mined_f1", "mined_formula")
 TABLE2_COLUMNS = ("ablation", "accuracy", "precision", "recall", "f1", "roc_auc", "n",
                   "paper_accuracy", "paper_precision", "paper_recall", "paper_f1")
 
 
-def table1(results: Mapping[str, Mapping[str, Any]]) -> list[dict[str, Any]]:
-    """Table I rows from the train stage's results by case (in the paper's case order).
+def table1(results: Mapping[str, Mapping[str, Any]],
+           mined: Mapping[str, Mapping[str, Any]] | None = None,
+           team: Mapping[str, Mapping[str, Any]] | None = None) -> list[dict[str, Any]]:
+    """Table I rows from the train stage's results by case (in the paper's case order), with
+    the team detector's test F1 and ROC AUC (the team stage's results on the same split) and
+    the mine stage's test F1 and formula, where they exist (empty cells elsewhere).
 
     >>> m = {"accuracy": 1.0, "precision": 1.0, "recall": 1.0, "f1": 1.0, "roc_auc": 1.0, "n": 200}
-    >>> row = table1({"forbidden_zone": {"model": m, "monitor": m}})[0]
-    >>> row["case"], row["f1"], row["paper_f1"], row["monitor_f1"]
-    ('forbidden_zone', 1.0, 0.994, 1.0)
+    >>> mined = {"forbidden_zone": {"test": {"f1": 0.99}, "formula": "G !y6"}}
+    >>> row = table1({"forbidden_zone": {"model": m, "monitor": m}}, mined)[0]
+    >>> row["case"], row["f1"], row["paper_f1"], row["monitor_f1"], row["mined_f1"], row["mined_formula"]
+    ('forbidden_zone', 1.0, 0.994, 1.0, 0.99, 'G !y6')
     """
+    mined, team = mined or {}, team or {}
     order = [c for c in PAPER_TABLE1 if c in results] + [c for c in results if c not in PAPER_TABLE1]
     rows = []
     for case in order:
@@ -70,7 +77,11 @@ def table1(results: Mapping[str, Mapping[str, Any]]) -> list[dict[str, Any]]:
         paper = PAPER_TABLE1.get(case, (math.nan,) * 4)
         rows.append({"case": case, **{k: r["model"][k] for k in (*METRICS, "roc_auc", "n")},
                      **{f"paper_{k}": v for k, v in zip(METRICS, paper, strict=True)},
-                     **{f"monitor_{k}": r["monitor"][k] for k in METRICS}})
+                     **{f"monitor_{k}": r["monitor"][k] for k in METRICS},
+                     "team_f1": team[case]["model"]["f1"] if case in team else "",
+                     "team_roc_auc": team[case]["model"]["roc_auc"] if case in team else "",
+                     "mined_f1": mined[case]["test"]["f1"] if case in mined else "",
+                     "mined_formula": mined[case]["formula"] if case in mined else ""})
     return rows
 
 

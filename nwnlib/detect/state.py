@@ -1,0 +1,231 @@
+"""State tokens of a trajectory: the team's configuration and the timing after each step (the
+``team`` detector's input; issue "A learned detector that sees the team's state").
+
+The paper's tokens (``encoding.py``) are one per *action*: a robot that waits appears in no
+token, so "three robots at y3, y4 and y5 in the same step" needs every waiting robot's place
+carried over, and a duration is a raw angle. Here there is one token per *step*, holding:
+
+* the place of every robot of the team after the step (ids, looked up in a learned embedding by
+  the model), waiting robots carried over: a robot's place before its first move is the start
+  of that move (a robot that never moves is at its most frequent start in the training runs);
+* which robots moved; the labels observed after the step (every robot's place) and the labels
+  entered (the movers' destinations) — with the previous token's, both observation semantics;
+* the occupancy of every place (robots there / team size): crowding is visible;
+* each mover's **timing residual** ``z = (log t - mu_move) / sigma_move`` with ``mu, sigma``
+  fitted on the *normal* runs of the training split (0 and an unknown flag for a move never seen
+  there), and per robot the running ``sum z / sqrt(k)`` over its ``k`` moves so far: one slow
+  robot stands out.
+
+The :class:`StateVocabulary` (team, places with their labels, default starts, per-move
+log-duration statistics) is fitted on the training split and saved in the checkpoint. A robot or
+place it does not know is an error naming the trajectory and step (its team and map are fixed).
+
+>>> from nwnlib.data.trajlog import loads
+>>> runs = loads("r1(5):p9(y4),p6(y3)\\nr2(6):p9(y4),p8(y8)\\n\\nr2(6):p9(y4),p8(y8)\\n\\n")
+>>> v = StateVocabulary.fit(runs, normal=[True, True])
+>>> places, feats = state_features(runs[0], v)
+>>> [[v.place_ids[i - 1] for i in row] for row in places.tolist()]   # r1, r2 after each step
+[[6, 9], [6, 8]]
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from collections import Counter, defaultdict
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import torch
+
+from ..data.trajlog import Trajectory, _natural_key
+
+__all__ = ["StateBatch", "StateVocabulary", "encode_states", "feature_width", "state_features"]
+
+
+@dataclass
+class StateVocabulary:
+    """The team (robot ids, slot order), the places (id order; index 0 is padding) with their
+    labels, each robot's default start, and per directed move the mean and spread of the
+    log-durations of the training split's normal runs (``moves``; ``sigma`` the pooled spread
+    where a move has fewer than 3 samples)."""
+
+    robots: tuple[int, ...]
+    place_ids: tuple[int, ...]
+    place_labels: dict[int, frozenset[str]]
+    labels: tuple[str, ...]
+    default_start: dict[int, int]
+    moves: dict[tuple[int, int], tuple[float, float]]
+    sigma: float
+    unknown: Counter = field(default_factory=Counter)
+
+    @staticmethod
+    def fit(trajectories: Sequence[Trajectory], normal: Sequence[bool]) -> StateVocabulary:
+        """Fit on the training split; ``normal[i]``: trajectory ``i`` is a normal run (only
+        those give the timing statistics)."""
+        if len(trajectories) != len(normal):
+            raise ValueError(f"{len(trajectories)} trajectories but {len(normal)} normal flags")
+        robots, labels = set(), set()
+        place_labels: dict[int, frozenset[str]] = {}
+        starts: dict[int, Counter] = defaultdict(Counter)
+        logs: dict[tuple[int, int], list[float]] = defaultdict(list)
+        for traj, ok in zip(trajectories, normal, strict=True):
+            first: dict[int, int] = {}
+            for step in traj:
+                for a in step:
+                    robots.add(a.robot)
+                    place_labels.setdefault(a.p_start, a.y_start)
+                    place_labels.setdefault(a.p_end, a.y_end)
+                    labels |= a.y_start | a.y_end
+                    first.setdefault(a.robot, a.p_start)
+                    if ok:
+                        logs[(a.p_start, a.p_end)].append(math.log(max(float(a.duration), 1e-3)))
+            for r, p in first.items():
+                starts[r][p] += 1
+        if not robots:
+            raise ValueError("cannot fit a state vocabulary on no actions")
+        moves, resid = {}, []
+        for mv, xs in logs.items():
+            mu = float(np.mean(xs))
+            moves[mv] = (mu, float(np.std(xs)) if len(xs) >= 3 else math.nan)
+            resid += [x - mu for x in xs] if len(xs) >= 3 else []
+        pooled = float(np.std(resid)) if len(resid) >= 3 else 0.1
+        pooled = max(pooled, 1e-3)
+        moves = {mv: (mu, max(sd, 1e-3) if not math.isnan(sd) else pooled)
+                 for mv, (mu, sd) in moves.items()}
+        return StateVocabulary(tuple(sorted(robots)), tuple(sorted(place_labels)), place_labels,
+                               tuple(sorted(labels, key=_natural_key)),
+                               {r: c.most_common(1)[0][0] for r, c in starts.items()},
+                               moves, pooled)
+
+    @property
+    def n_robots(self) -> int:
+        return len(self.robots)
+
+    @property
+    def n_places(self) -> int:
+        return len(self.place_ids)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain data for a checkpoint (loadable with ``torch.load(weights_only=True)``)."""
+        return {"robots": list(self.robots), "place_ids": list(self.place_ids),
+                "place_labels": [[p, sorted(ys)] for p, ys in self.place_labels.items()],
+                "labels": list(self.labels),
+                "default_start": [[r, p] for r, p in self.default_start.items()],
+                "moves": [[a, b, mu, sd] for (a, b), (mu, sd) in self.moves.items()],
+                "sigma": self.sigma}
+
+    @staticmethod
+    def from_dict(d: dict[str, Any]) -> StateVocabulary:
+        return StateVocabulary(tuple(int(r) for r in d["robots"]),
+                               tuple(int(p) for p in d["place_ids"]),
+                               {int(p): frozenset(ys) for p, ys in d["place_labels"]},
+                               tuple(d["labels"]),
+                               {int(r): int(p) for r, p in d["default_start"]},
+                               {(int(a), int(b)): (float(mu), float(sd)) for a, b, mu, sd in d["moves"]},
+                               float(d["sigma"]))
+
+    def warn_unknown(self) -> None:
+        if self.unknown:
+            warnings.warn(f"moves unseen in the training runs (timing residual 0): "
+                          f"{dict(self.unknown)}", stacklevel=2)
+            self.unknown.clear()
+
+
+def feature_width(v: StateVocabulary) -> int:
+    """Numeric features per step token: moved, z, running z, unknown move (per robot), labels
+    observed and entered, occupancy per place.
+
+    >>> from nwnlib.data.trajlog import loads
+    >>> feature_width(StateVocabulary.fit(loads("r1(5):p9(y4),p6(y3)\\n"), [True]))
+    8
+    """
+    return 4 * v.n_robots + 2 * len(v.labels) + v.n_places
+
+
+def state_features(traj: Trajectory, v: StateVocabulary, index: int = 0
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """``(places (T, R) int64, features (T, feature_width) float32)`` of one trajectory:
+    place ids are 1-based indices into ``v.place_ids`` (0: padding)."""
+    slot = {r: i for i, r in enumerate(v.robots)}
+    pidx = {p: i for i, p in enumerate(v.place_ids)}
+    lidx = {y: i for i, y in enumerate(v.labels)}
+    n_r, n_l = v.n_robots, len(v.labels)
+    here = [v.default_start.get(r, v.place_ids[0]) for r in v.robots]
+    seen: set[int] = set()
+    for k, step in enumerate(traj):   # each robot's place before its first move
+        for a in step:
+            if a.robot not in slot:
+                raise ValueError(f"trajectory {index}, step {k}: robot r{a.robot} is not in the "
+                                 f"detector's team ({', '.join(f'r{r}' for r in v.robots)})")
+            for p in (a.p_start, a.p_end):
+                if p not in pidx:
+                    raise ValueError(f"trajectory {index}, step {k}: place p{p} (move p{a.p_start}"
+                                     f" -> p{a.p_end} of r{a.robot}) is not a place of the "
+                                     f"detector's map ({v.n_places} places)")
+            if a.robot not in seen:
+                seen.add(a.robot)
+                here[slot[a.robot]] = a.p_start
+    t = len(traj)
+    places = np.zeros((t, n_r), dtype=np.int64)
+    feats = np.zeros((t, feature_width(v)), dtype=np.float32)
+    o_moved, o_z, o_run, o_unk = 0, n_r, 2 * n_r, 3 * n_r
+    o_obs, o_ent, o_occ = 4 * n_r, 4 * n_r + n_l, 4 * n_r + 2 * n_l
+    zsum, count = np.zeros(n_r), np.zeros(n_r)
+    for k, step in enumerate(traj):
+        row = feats[k]
+        for a in step:
+            i = slot[a.robot]
+            here[i] = a.p_end
+            row[o_moved + i] = 1.0
+            stats = v.moves.get((a.p_start, a.p_end))
+            if stats is None:
+                row[o_unk + i] = 1.0
+                v.unknown[f"p{a.p_start}->p{a.p_end}"] += 1
+            else:
+                z = (math.log(max(float(a.duration), 1e-3)) - stats[0]) / stats[1]
+                row[o_z + i] = z
+                zsum[i] += z
+                count[i] += 1
+            for y in a.y_end:
+                if y in lidx:
+                    row[o_ent + lidx[y]] = 1.0
+        row[o_run:o_run + n_r] = zsum / np.sqrt(np.maximum(count, 1))
+        for i, p in enumerate(here):
+            places[k, i] = pidx[p] + 1
+            row[o_occ + pidx[p]] += 1.0 / n_r
+            for y in v.place_labels.get(p, ()):
+                if y in lidx:
+                    row[o_obs + lidx[y]] = 1.0
+    return places, feats
+
+
+@dataclass(frozen=True)
+class StateBatch:
+    """Padded step tokens of a batch: ``places (B, T, R)``, ``feats (B, T, F)``, ``mask (B, T)``
+    and ``lengths (B,)``."""
+
+    places: torch.Tensor
+    feats: torch.Tensor
+    mask: torch.Tensor
+    lengths: torch.Tensor
+
+
+def encode_states(trajectories: Sequence[Trajectory], v: StateVocabulary,
+                  first_index: int = 0) -> StateBatch:
+    """The step tokens of ``trajectories``, padded to the longest (every run has a step)."""
+    parts = [state_features(t, v, first_index + i) for i, t in enumerate(trajectories)]
+    lengths = [len(p) for p, _ in parts]
+    if not lengths or min(lengths) == 0:
+        raise ValueError("every trajectory needs at least one step")
+    b, t, r, f = len(parts), max(lengths), v.n_robots, feature_width(v)
+    places = np.zeros((b, t, r), dtype=np.int64)                            # (B, T, R)
+    feats = np.zeros((b, t, f), dtype=np.float32)                           # (B, T, F)
+    for i, (p, x) in enumerate(parts):
+        places[i, :len(p)] = p
+        feats[i, :len(x)] = x
+    lens = torch.tensor(lengths)
+    mask = torch.arange(t)[None, :] < lens[:, None]                         # (B, T)
+    return StateBatch(torch.from_numpy(places), torch.from_numpy(feats), mask, lens)
