@@ -93,7 +93,8 @@ beyond:                # notebook 07: the experiments beyond the paper
   conditioned_epochs: 12  # at most, for the one model over all seven cases (11,200 training runs)
 mine:                  # notebooks 09-11: the mission learned from labelled runs (nwn mine)
   learner:             # nwnlib.ltl.learn.LearnParams
-    budget: 10.0       # seconds per search (anytime: the best formula so far at the end)
+    budget: 60.0       # seconds per search: never reached here (2-4 s), so results do not
+                       # depend on the machine's load (nwn mine's default, 10, is anytime)
     max_size: 80       # syntax-tree nodes
     max_error: 0.0     # share of the runs it may misclassify (exact by default)
     max_conj: 3        # propositions per atom (y3 & y4 & y5)

@@ -245,3 +245,24 @@ def test_the_standard_benchmark_families_are_recovered(mission, options):
         (pos if ltl.monitor(mission, t).satisfied else neg).append(t)
     r = learn(pos[:200] + neg[:200], [0] * 200 + [1] * 200, seed=0, **options)
     assert equivalent(r.formula, mission).equal, str(r.formula)
+
+
+def test_the_learner_is_deterministic_across_processes():
+    """Sets of propositions hash differently in every process (PYTHONHASHSEED): the search must
+    not depend on their order."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("import random; from nwnlib.ltl.learn import learn\n"
+            "rng = random.Random(11)\n"
+            "t = [[frozenset(p for p in 'abc' if rng.random() < 0.3) for _ in range(rng.randint(6, 14))]"
+            " for _ in range(600)]\n"
+            "from nwnlib import ltl\n"
+            "ok = ltl.monitor_batch('(G !a | G !b) & F c', t).satisfied\n"
+            "r = learn(t, [0 if v else 1 for v in ok], seed=0)\n"
+            "print(r.formula, r.smallest.formula, r.specific.formula)\n")
+    outs = {subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                           env={**os.environ, "PYTHONHASHSEED": seed}).stdout
+            for seed in ("1", "2", "3")}
+    assert len(outs) == 1, outs

@@ -3,7 +3,7 @@
 ``trajlog`` (the authors' trajectory log format and the dataset directory), ``cases`` (the
 paper's seven cases), ``durations`` (duration tables), ``generate`` (random-policy simulation of
 the NWN with exact labels), ``replay`` (checking a log against the nets), ``authors`` (the
-authors' published files and their recovered missions).
+authors' published files and their recovered missions), ``mine`` (the mission learner on logs).
 
 Layer rule: imports ``nwnlib.ltl`` and ``nwnlib.core``; never torch, vmas or ompl. ``trajlog``,
 ``cases``, ``durations`` and ``authors`` do not import the nets, so the detectors can read logs

@@ -4,7 +4,9 @@
 configurations), ``train`` (fitting, early stopping, evaluation, checkpoints), ``baselines``
 (the exact monitor and a bag of transitions), ``attribution`` and ``localise`` (which step
 a flag comes from), ``oracle`` (the likelihood-ratio reference of the generator's timing),
-``conditioned`` (a detector conditioned on the mission).
+``conditioned`` (a detector conditioned on the mission), ``state`` and ``team`` (the team detector:
+step tokens of the team's state and timing, a GRU), ``detectors`` (both families behind one
+interface).
 
 Layer rule: imports ``nwnlib.ltl``, ``nwnlib.core.env`` and the log side of ``nwnlib.data``
 (``trajlog``, ``cases``, ``durations``, ``authors``); the detectors work on logs, never on nets

@@ -139,8 +139,9 @@ def feature_width(v: StateVocabulary) -> int:
     observed and entered, occupancy per place.
 
     >>> from nwnlib.data.trajlog import loads
-    >>> feature_width(StateVocabulary.fit(loads("r1(5):p9(y4),p6(y3)\\n"), [True]))
-    8
+    >>> v = StateVocabulary.fit(loads("r1(5):p9(y4),p6(y3)\\n"), [True])
+    >>> v.n_robots, len(v.labels), v.n_places, feature_width(v)   # 4*1 + 2*2 + 2
+    (1, 2, 2, 10)
     """
     return 4 * v.n_robots + 2 * len(v.labels) + v.n_places
 

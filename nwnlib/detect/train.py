@@ -318,12 +318,16 @@ def predict(model: Detector, trajectories: Sequence[Trajectory], vocab: Vocabula
 def metrics(y: Sequence[int], p: Sequence[float], threshold: float) -> dict[str, float]:
     """Accuracy, precision, recall, F1, ROC AUC and the confusion counts (label 1 = spurious),
     by scikit-learn (``sklearn.metrics``; precision/recall/F1 0 where undefined, ROC AUC NaN
-    with one class only).
+    with one class only). Scores may be infinite (a log-likelihood ratio of an impossible
+    move): ROC AUC depends on their order only, so it is computed on their ranks.
 
     >>> m = metrics([0, 0, 1, 1], [0.1, 0.6, 0.4, 0.9], 0.5)
     >>> m["f1"], m["roc_auc"], (m["tp"], m["fp"], m["fn"], m["tn"])
     (0.5, 0.75, (1, 1, 1, 1))
+    >>> metrics([0, 0, 1, 1], [-float("inf"), 0.6, 0.4, float("inf")], 0.5)["roc_auc"]
+    0.75
     """
+    from scipy.stats import rankdata
     from sklearn.metrics import confusion_matrix, precision_recall_fscore_support, roc_auc_score
 
     y, p = np.asarray(y, dtype=int), np.asarray(p, dtype=float)
@@ -336,7 +340,9 @@ def metrics(y: Sequence[int], p: Sequence[float], threshold: float) -> dict[str,
         prec, rec, f1 = float(prec[0]), float(rec[0]), float(f1[0])
     else:
         prec = rec = f1 = 0.0
-    auc = float(roc_auc_score(y, p)) if len(set(y.tolist())) == 2 else float("nan")
+    if np.isnan(p).any():
+        raise ValueError(f"metrics: {int(np.isnan(p).sum())} of {n} scores are NaN")
+    auc = float(roc_auc_score(y, rankdata(p))) if len(set(y.tolist())) == 2 else float("nan")
     return {"accuracy": (tp + tn) / n if n else 0.0, "precision": prec, "recall": rec, "f1": f1,
             "roc_auc": auc, "n": n, "tp": tp, "fp": fp, "fn": fn, "tn": tn}
 

@@ -185,26 +185,25 @@ def chains(s: Search, pool: list) -> list[Item]:
     return items
 
 
+def _letters(t: Traces) -> set[frozenset[str]]:
+    """The distinct letters of ``t``."""
+    return {frozenset(p for i, p in enumerate(t.props) if c >> i & 1)
+            for c in np.unique(t.codes).tolist()}
+
+
 def others(s: Search) -> list[Item]:
-    """Avoidances, guards and responses that at most E normal runs violate and that reject
-    some spurious run."""
+    """Avoidances, guards, responses (and, with ``params.until``, phases) that at most E normal
+    runs violate and that reject some spurious run."""
     P, N = s.pos, s.neg
     props = P.props
-    neg_letters = {frozenset(p for i, p in enumerate(N.props) if c >> i & 1)
-                   for c in np.unique(N.codes).tolist()}
-    out = []
-    for a in sorted(atoms_of(neg_letters, s.params.max_conj), key=_atom_order):
-        out.append(Never(a))
-    def letters(t: Traces) -> set:
-        return {frozenset(p for i, p in enumerate(props) if c >> i & 1)
-                for c in np.unique(t.codes).tolist()}
-
-    seen_pos = sorted(atoms_of(letters(P), 2), key=_atom_order)
+    out: list[Pattern] = [Never(a) for a in sorted(atoms_of(_letters(N), s.params.max_conj),
+                                                    key=_atom_order)]
+    seen_pos = sorted(atoms_of(_letters(P), 2), key=_atom_order)
     for a in seen_pos:
         for b in props:
             if b not in a:
                 out.append(Guard(a, b))
-    seen = sorted(atoms_of(letters(P) | letters(N), 2), key=_atom_order)
+    seen = sorted(atoms_of(_letters(P) | _letters(N), 2), key=_atom_order)
     for a in sorted(props, key=_natural_key):
         for b in seen:
             if a not in b:
@@ -229,9 +228,8 @@ def clauses(s: Search, pool: list, units: list[Item]) -> list[Item]:
     holds on all but E of them, rejecting the spurious runs both reject."""
     loose = replace(s, errors=len(s.pos))     # any support
     pats: list[Item] = []
-    for a in atoms_of({frozenset(p for i, p in enumerate(s.pos.props) if c >> i & 1)
-                       for c in np.unique(np.concatenate([s.pos.codes, s.neg.codes])).tolist()},
-                      min(2, s.params.max_conj)):
+    for a in sorted(atoms_of(_letters(s.pos) | _letters(s.neg), min(2, s.params.max_conj)),
+                    key=_atom_order):
         for p in (Never(a), Chain((a,))):
             it = loose.item(p)
             if it.negrej and it.posfail != (1 << len(s.pos)) - 1:
