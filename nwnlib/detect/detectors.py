@@ -84,13 +84,7 @@ def trained(result: train.TrainResult) -> Loaded:
 
 def load(path: str | os.PathLike) -> Loaded:
     """Read a checkpoint of either family (its ``format`` says which)."""
-    try:
-        ck = torch.load(path, weights_only=True, map_location="cpu")
-    except Exception as exc:  # noqa: BLE001 - torch raises many types for a bad file
-        raise ValueError(f"{path}: not a detector checkpoint ({type(exc).__name__}: {exc})") from None
-    fmt = ck.get("format") if isinstance(ck, dict) else None
-    if fmt == team.FORMAT:
-        model, vocab, threshold, ck = team.load_checkpoint(path)
-        return Loaded("team", model, vocab, threshold, ck)
-    model, vocab, threshold, ck = train.load_checkpoint(path)
-    return Loaded("paper", model, vocab, threshold, ck)
+    ck = train.read_checkpoint(path)
+    if ck.get("format") == team.FORMAT:
+        return Loaded("team", *team.from_checkpoint(ck, path))
+    return Loaded("paper", *train.from_checkpoint(ck, path))

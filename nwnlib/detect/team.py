@@ -39,8 +39,8 @@ from .attribution import Explanation
 from .detector_params import TeamConfig, TrainConfig
 from .state import StateBatch, StateVocabulary, encode_states, feature_width
 
-__all__ = ["FORMAT", "TeamConfig", "TeamDetector", "explain", "fit", "load_checkpoint", "predict",
-           "save_checkpoint"]
+__all__ = ["FORMAT", "TeamConfig", "TeamDetector", "explain", "fit", "from_checkpoint", "load_checkpoint",
+           "predict", "save_checkpoint"]
 
 FORMAT = "nwnlib-team-1"
 
@@ -206,20 +206,16 @@ def load_checkpoint(path: str | os.PathLike
                     ) -> tuple[TeamDetector, StateVocabulary, float, dict[str, Any]]:
     """The team detector, its vocabulary, threshold and the checkpoint's other fields; a
     checkpoint of another detector family is an error naming its format."""
-    try:
-        ck = torch.load(path, weights_only=True, map_location="cpu")
-    except Exception as exc:  # noqa: BLE001 - torch raises many types for a bad file
-        raise ValueError(f"{path}: not a detector checkpoint ({type(exc).__name__}: {exc})") from None
-    fmt = ck.get("format") if isinstance(ck, dict) else None
+    return from_checkpoint(train.read_checkpoint(path), path)
+
+
+def from_checkpoint(ck: dict[str, Any], path: str | os.PathLike
+                    ) -> tuple[TeamDetector, StateVocabulary, float, dict[str, Any]]:
+    """:func:`load_checkpoint` of data already read by ``train.read_checkpoint`` from ``path``."""
+    fmt = ck.get("format")
     if fmt != FORMAT:
         raise ValueError(f"{path}: not a team detector checkpoint (format {fmt!r}, expected "
                          f"{FORMAT!r}; the paper's detector loads with train.load_checkpoint)")
     vocab = StateVocabulary.from_dict(ck["vocab"])
-    model = TeamDetector(TeamConfig(**ck["model_config"]), vocab)
-    try:
-        model.load_state_dict(ck["state_dict"])
-    except RuntimeError as exc:
-        raise ValueError(f"{path}: weights do not fit the checkpoint's vocabulary and "
-                         f"configuration: {str(exc).splitlines()[0]}") from None
-    model.eval()
+    model = train.load_weights(TeamDetector(TeamConfig(**ck["model_config"]), vocab), ck, path)
     return model, vocab, float(ck["threshold"]), ck

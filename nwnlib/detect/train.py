@@ -37,7 +37,8 @@ from .encoding import Batch, Vocabulary, encode
 from .model import Detector
 
 __all__ = ["Split", "TrainConfig", "TrainResult", "canonical_hash", "evaluate", "fit",
-           "inference_batches", "load_checkpoint", "metrics", "predict", "save_checkpoint", "split"]
+           "from_checkpoint", "inference_batches", "load_checkpoint", "load_weights", "metrics",
+           "predict", "read_checkpoint", "save_checkpoint", "split"]
 
 
 @dataclass(frozen=True)
@@ -370,26 +371,44 @@ def save_checkpoint(path: str | os.PathLike, result: TrainResult,
     os.replace(tmp, p)
 
 
-def load_checkpoint(path: str | os.PathLike) -> tuple[Detector, Vocabulary, float, dict[str, Any]]:
-    """The detector, vocabulary, threshold and the checkpoint's other fields."""
+def read_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
+    """A checkpoint's plain data (``torch.load(weights_only=True)``, on the CPU) of either
+    detector family; a file that is not one is an error naming it."""
     try:
         ck = torch.load(path, weights_only=True, map_location="cpu")
     except Exception as exc:  # noqa: BLE001 - torch raises many types for a bad file
         raise ValueError(f"{path}: not a detector checkpoint ({type(exc).__name__}: {exc})") from None
-    if not isinstance(ck, dict) or ck.get("format") != "nwnlib-detector-1":
-        if isinstance(ck, dict) and ck.get("format") == "nwnlib-team-1":
-            raise ValueError(f"{path}: a team detector checkpoint, not the paper detector's "
-                             "(load it with detectors.load or team.load_checkpoint)")
-        raise ValueError(f"{path}: not a detector checkpoint (format {ck.get('format')!r})"
-                         if isinstance(ck, dict) else f"{path}: not a detector checkpoint")
-    vocab = Vocabulary.from_dict(ck["vocab"])
-    model = Detector(ModelConfig(**ck["model_config"]), vocab)
+    if not isinstance(ck, dict):
+        raise ValueError(f"{path}: not a detector checkpoint")
+    return ck
+
+
+def load_weights(model: nn.Module, ck: dict[str, Any], path: str | os.PathLike) -> nn.Module:
+    """``model`` with the checkpoint's weights, in eval mode; weights of another shape are an
+    error naming the file."""
     try:
         model.load_state_dict(ck["state_dict"])
     except RuntimeError as exc:
         raise ValueError(f"{path}: weights do not fit the checkpoint's vocabulary and "
                          f"configuration: {str(exc).splitlines()[0]}") from None
-    model.eval()
+    return model.eval()
+
+
+def load_checkpoint(path: str | os.PathLike) -> tuple[Detector, Vocabulary, float, dict[str, Any]]:
+    """The detector, vocabulary, threshold and the checkpoint's other fields."""
+    return from_checkpoint(read_checkpoint(path), path)
+
+
+def from_checkpoint(ck: dict[str, Any], path: str | os.PathLike
+                    ) -> tuple[Detector, Vocabulary, float, dict[str, Any]]:
+    """:func:`load_checkpoint` of data already read by :func:`read_checkpoint` from ``path``."""
+    if ck.get("format") != "nwnlib-detector-1":
+        if ck.get("format") == "nwnlib-team-1":
+            raise ValueError(f"{path}: a team detector checkpoint, not the paper detector's "
+                             "(load it with detectors.load or team.load_checkpoint)")
+        raise ValueError(f"{path}: not a detector checkpoint (format {ck.get('format')!r})")
+    vocab = Vocabulary.from_dict(ck["vocab"])
+    model = load_weights(Detector(ModelConfig(**ck["model_config"]), vocab), ck, path)
     return model, vocab, float(ck["threshold"]), ck
 
 
