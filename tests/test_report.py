@@ -117,6 +117,29 @@ def test_readme_tables_are_the_committed_figures():
     assert {"table1", "mined", "table2", "published", "published_team"} <= marked
 
 
+def _columns(line: str) -> int:
+    return len(re.findall(r"(?<!\\)\|", line)) - 1
+
+
+def test_every_committed_table_row_has_its_header_s_columns():
+    """A ``|`` inside a cell (a learned formula's disjunction) is escaped, so no row of a
+    committed Markdown table, or of its copies in README.md and docs/, gains a column."""
+    assert _columns(report.to_markdown([{"f": "a | b"}], ["f"]).splitlines()[2]) == 1
+    pages = [*sorted((ROOT / "figures").glob("*.md")), ROOT / "README.md",
+             *sorted((ROOT / "docs").glob("*.md"))]
+    bad = []
+    for page in pages:
+        header = None
+        for n, line in enumerate(page.read_text(encoding="utf-8").splitlines(), 1):
+            if not line.startswith("|"):
+                header = None
+            elif header is None:
+                header = _columns(line)
+            elif _columns(line) != header:
+                bad.append(f"{page.relative_to(ROOT)}:{n}: {_columns(line)} columns, header {header}")
+    assert bad == [], "\n".join(bad)
+
+
 def test_params_yaml_loads_and_smoke_shrinks_every_size():
     p = load_params(ROOT / "params.yaml")
     s = scaled(Params(**{**p.__dict__, "scale": "smoke"}))

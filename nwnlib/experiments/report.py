@@ -152,7 +152,7 @@ def errors_by_variant(case: str, variants: Sequence[str], y: Sequence[int],
 def _cell(v: Any) -> str:
     if isinstance(v, float):
         return "nan" if math.isnan(v) else f"{v:.3f}"
-    return str(v)
+    return str(v).replace("|", "\\|")   # a formula's disjunction is not a column break
 
 
 def to_csv(rows: Sequence[Mapping[str, Any]], columns: Sequence[str]) -> str:
@@ -167,12 +167,13 @@ def to_csv(rows: Sequence[Mapping[str, Any]], columns: Sequence[str]) -> str:
 
 def to_markdown(rows: Sequence[Mapping[str, Any]], columns: Sequence[str],
                 headers: Mapping[str, str] | None = None) -> str:
-    """A Markdown table (floats with 3 decimals).
+    """A Markdown table (floats with 3 decimals; ``|`` inside a cell escaped).
 
-    >>> print(to_markdown([{"case": "x", "f1": 0.98765}], ["case", "f1"]), end="")
-    | case | f1 |
-    |---|---|
-    | x | 0.988 |
+    >>> print(to_markdown([{"case": "x", "f1": 0.98765, "formula": "F a | G b"}],
+    ...                   ["case", "f1", "formula"]), end="")
+    | case | f1 | formula |
+    |---|---|---|
+    | x | 0.988 | F a \\| G b |
     """
     h = headers or {}
     lines = ["| " + " | ".join(h.get(c, c) for c in columns) + " |",
