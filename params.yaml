@@ -73,6 +73,7 @@ train:                 # nwnlib.detect.detector_params.TrainConfig
   threads: 2
   val_fraction: 0.1
   test_fraction: 0.1
+  device: auto         # auto: CUDA when torch sees one, else the CPU | cpu | cuda (tested: cpu)
 cases:                 # the seven cases of DESIGN.md §3 (nwnlib.data.cases), generated and trained on
   names: [forbidden_zone, sequentiality, mutual_exclusion, conditional_access, simultaneity,
           recurrency, low_level]

@@ -211,7 +211,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
     from .detect import detectors, train
 
     data = trajlog.read_dataset(args.data)
-    tc = train.TrainConfig(seed=args.seed)
+    tc = train.TrainConfig(seed=args.seed, device=args.device)
     if args.epochs is not None:
         tc = dataclasses.replace(tc, epochs=args.epochs)
     config = _model_config(args.config)
@@ -229,6 +229,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
     trajlog.write_text_atomic(f"{args.out}.curves.csv", train.curves_csv(result.history))
     print(json.dumps({"test": test, "threshold": result.threshold, "best_epoch": result.best_epoch,
                       "epochs": len(result.history), "seconds": round(result.seconds, 2),
+                      "device": train.resolve_device(tc.device).type,
                       **{k: v for k, v in extra.items() if k == "split"}}, indent=2))
     return 0
 
@@ -392,6 +393,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "of the team's state and timing, a GRU), or a YAML file of ModelConfig keys")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--epochs", type=int, help=f"maximum epochs ({TrainConfig().epochs})")
+    p.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto",
+                   help="where to train: auto (CUDA when torch sees one, else the CPU), cpu, cuda")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--out", required=True, help="checkpoint file to write")
     p.set_defaults(func=_cmd_train)

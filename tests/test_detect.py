@@ -704,13 +704,14 @@ def test_cli_train_evaluate_detect(tmp_path, capsys, one_thread):
     assert report["split"] | {"duplicates": 0} == {"train": 48, "val": 6, "test": 6,
                                                    "duplicates": 0, "conflicts": 0}
     assert report["epochs"] == 2 and 0 < report["threshold"] < 1
+    assert report["device"] == ("cuda" if torch.cuda.is_available() else "cpu")   # --device auto
     assert model.is_file()
     rows = list(csv.reader(io.StringIO((tmp_path / "M.pt.curves.csv").read_text())))
     assert rows[0] == ["epoch", "train_loss", "val_loss", "val_accuracy", "val_f1"]
     assert [r[0] for r in rows[1:]] == ["1", "2"]
     loaded, vocab, threshold, ck = tr.load_checkpoint(model)
     assert dataclasses.asdict(loaded.config) == dataclasses.asdict(TINY)
-    assert ck["train_config"]["epochs"] == 2
+    assert ck["train_config"]["epochs"] == 2 and ck["train_config"]["device"] == "auto"
 
     rc, out, err = _run(capsys, ["evaluate", "--model", model, "--data", data])
     assert rc == 0, err

@@ -147,7 +147,7 @@ class ConditionedDetector(Detector):
         b, mission_ids, mission_mask = mb.actions, mb.ids, mb.mask
         x = self.proj(self.tokens(b)) + self.segment.weight[1]                    # (B, L, d)
         m = mission_ids.shape[1]
-        pos = sinusoidal(torch.arange(m), self.config.d_model)                    # (M, d)
+        pos = sinusoidal(torch.arange(m, device=mission_ids.device), self.config.d_model)   # (M, d)
         mt = self.mission_emb(mission_ids) + pos + self.segment.weight[0]         # (B, M, d)
         h = torch.cat([mt, x], dim=1)                                             # (B, M+L, d)
         mask = torch.cat([mission_mask, b.mask], dim=1)                           # (B, M+L)

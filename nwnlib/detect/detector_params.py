@@ -84,6 +84,9 @@ class TeamConfig:
             raise ValueError(f"dropout must be in [0, 1) and lr > 0, got {self.dropout}, {self.lr}")
 
 
+DEVICES = ("auto", "cpu", "cuda")
+
+
 @dataclass(frozen=True)
 class TrainConfig:
     """Optimisation (``params.yaml`` section ``train``)."""
@@ -98,3 +101,8 @@ class TrainConfig:
     threads: int = 2
     val_fraction: float = 0.1
     test_fraction: float = 0.1
+    device: str = "auto"         # auto (CUDA when torch sees one) | cpu | cuda; see train.resolve_device
+
+    def __post_init__(self) -> None:
+        if self.device not in DEVICES:
+            raise ValueError(f"train.device must be one of {', '.join(DEVICES)}, got {self.device!r}")

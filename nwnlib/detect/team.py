@@ -67,11 +67,11 @@ class TeamDetector(nn.Module):
         places, feats = b.places, b.feats
         if self.training and self.config.permute and self.n_robots > 1:
             # identical robots: the same run with its robots renamed (a fresh order per batch)
-            perm = torch.randperm(self.n_robots)
+            perm = torch.randperm(self.n_robots).to(places.device)   # the CPU generator
             places = places[..., perm]
             r = self.n_robots
             cols = torch.cat([perm + j * r for j in range(4)]
-                             + [torch.arange(4 * r, feats.shape[-1])])
+                             + [torch.arange(4 * r, feats.shape[-1], device=places.device)])
             feats = feats[..., cols]
         where = self.place_emb(places).flatten(-2)                              # (B, T, R * d_p)
         parts = [where, feats]

@@ -2,12 +2,14 @@
 
 Splits are 80/10/10, stratified by label, seeded, and never put one trajectory in two splits:
 identical trajectories (same canonical text) are grouped and the group goes to one split.
-Training is Adam on BCE-with-logits over length-bucketed minibatches, deterministic on the CPU
-(``torch.use_deterministic_algorithms``); early stopping watches the validation loss and the
-decision threshold is the one that maximises the validation F1 — the test split is touched only
-by :func:`evaluate`. A checkpoint holds the weights (``state_dict``), the model and training
-configurations, the vocabulary and the threshold, written atomically and read back with
-``torch.load(..., weights_only=True)``.
+Training is Adam on BCE-with-logits over length-bucketed minibatches, deterministic
+(``torch.use_deterministic_algorithms``) on the device of ``TrainConfig.device`` (the CPU, or
+CUDA when torch sees one and the device is ``auto`` or ``cuda``; the fitted model is returned on
+the CPU, where prediction, attribution and checkpoints run); early stopping watches the
+validation loss and the decision threshold is the one that maximises the validation F1 — the
+test split is touched only by :func:`evaluate`. A checkpoint holds the weights
+(``state_dict``), the model and training configurations, the vocabulary and the threshold,
+written atomically and read back with ``torch.load(..., weights_only=True)``.
 """
 
 from __future__ import annotations
@@ -38,7 +40,7 @@ from .model import Detector
 
 __all__ = ["Split", "TrainConfig", "TrainResult", "canonical_hash", "evaluate", "fit",
            "from_checkpoint", "inference_batches", "load_checkpoint", "load_weights", "metrics",
-           "predict", "read_checkpoint", "save_checkpoint", "split"]
+           "predict", "read_checkpoint", "resolve_device", "save_checkpoint", "split", "to_device"]
 
 
 @dataclass(frozen=True)
@@ -227,15 +229,66 @@ def fit(trajectories: Sequence[Trajectory], y: Sequence[int], config: ModelConfi
     return TrainResult(model, vocab, threshold, s, history, best_epoch, time.perf_counter() - t0)
 
 
+def resolve_device(name: str) -> torch.device:
+    """The torch device of ``TrainConfig.device``: ``auto`` is CUDA when torch sees a CUDA device,
+    else the CPU; ``cuda`` without one is an error.
+
+    >>> resolve_device("cpu")
+    device(type='cpu')
+    >>> resolve_device("auto").type == ("cuda" if torch.cuda.is_available() else "cpu")
+    True
+    """
+    if name == "cpu" or (name == "auto" and not torch.cuda.is_available()):
+        return torch.device("cpu")
+    if name in ("auto", "cuda"):
+        if not torch.cuda.is_available():
+            raise ValueError(f"train.device is cuda, but torch {torch.__version__} sees no CUDA "
+                             "device (use auto or cpu)")
+        # deterministic cuBLAS needs a fixed workspace, set before its first call
+        os.environ.setdefault("CUBLAS_WORKSPACE_CONFIG", ":4096:8")
+        return torch.device("cuda")
+    raise ValueError(f"train.device must be auto, cpu or cuda, got {name!r}")
+
+
+CPU_FIELDS = frozenset({"lengths"})   # pack_padded_sequence reads its lengths on the CPU
+
+
+def to_device(obj: Any, device: torch.device) -> Any:
+    """``obj`` (a tensor, a batch dataclass of tensors, or tuples/lists of them) on ``device``;
+    a field named in :data:`CPU_FIELDS` stays where it is.
+
+    >>> b = to_device((torch.zeros(2), [torch.ones(1)]), torch.device("meta"))
+    >>> b[0].device.type, b[1][0].device.type
+    ('meta', 'meta')
+    """
+    if isinstance(obj, torch.Tensor):
+        return obj.to(device)
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return dataclasses.replace(obj, **{
+            f.name: to_device(getattr(obj, f.name), device) for f in dataclasses.fields(obj)
+            if f.name not in CPU_FIELDS})
+    if isinstance(obj, (tuple, list)):
+        return type(obj)(to_device(x, device) for x in obj)
+    return obj
+
+
 def _optimise(model: nn.Module, opt: torch.optim.Optimizer, loss_fn: nn.Module, y_t: torch.Tensor,
               train_batches: list, val_batches: list, val_y: np.ndarray, tc: TrainConfig,
               rng: random.Random, bar=None) -> tuple[list[dict[str, float]], int, np.ndarray]:
     """The epochs of :func:`fit` (and ``conditioned.fit``): train on ``train_batches`` (from
     :func:`_encoded`), watch the loss on ``val_batches`` (micro-batches, labels ``val_y`` in their
     order), stop after ``tc.patience`` epochs without an improvement of ``tc.min_delta``, and
-    leave ``model`` at its best epoch. Returns the history, the best epoch and the validation
+    leave ``model`` at its best epoch, on the CPU. Training runs on ``tc.device``
+    (:func:`resolve_device`). Returns the history, the best epoch and the validation
     probabilities of the best model."""
     bar = bar or _NoBar()
+    device = resolve_device(tc.device)
+    if device.type != "cpu":   # the parameters move in place: ``opt`` keeps them
+        model.to(device)
+        y_t = y_t.to(device)
+        train_batches = [(g, [(part, to_device(b, device)) for part, b in parts])
+                         for g, parts in train_batches]
+        val_batches = [(g, to_device(b, device)) for g, b in val_batches]
     n_train = sum(len(g) for g, _ in train_batches)
     best, best_loss, since, history, best_epoch = None, math.inf, 0, [], 0
     for epoch in range(tc.epochs):
@@ -256,7 +309,9 @@ def _optimise(model: nn.Module, opt: torch.optim.Optimizer, loss_fn: nn.Module, 
                 break
     bar.close()
     model.load_state_dict(best)
-    return history, best_epoch, _evaluate_batches(model, val_batches, y_t, loss_fn)[1]
+    val_p = _evaluate_batches(model, val_batches, y_t, loss_fn)[1]
+    model.cpu()
+    return history, best_epoch, val_p
 
 
 def _epoch(model, opt, loss_fn, y_t, batches, rng: random.Random) -> float:
@@ -285,7 +340,7 @@ def _evaluate_batches(model, batches, y_t, loss_fn) -> tuple[float, np.ndarray]:
             logit = model(b)
             total += float(loss_fn(logit, y_t[g])) * len(g)
             n += len(g)
-            probs.append(torch.sigmoid(logit).numpy())
+            probs.append(torch.sigmoid(logit).cpu().numpy())
     return total / n, np.concatenate(probs)
 
 
