@@ -40,6 +40,7 @@ MODULES: dict[str, str] = {
     "conditioned": "detect", "state": "detect", "team": "detect", "detectors": "detect",
     "config": "experiments", "pipeline": "experiments", "beyond": "experiments",
     "report": "experiments", "plots": "experiments", "mining": "experiments",
+    "parallel": "experiments",
 }
 
 __all__ = ["MODULES", "__version__", *MODULES]

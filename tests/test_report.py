@@ -219,9 +219,9 @@ def test_published_files_are_read_once_for_both_cells(tmp_path, monkeypatch):
         pipeline.replay_published(absent)
 
 
-def test_a_replay_that_agrees_with_the_readme_reuses_its_fit(monkeypatch):
-    """Dataset2's replay labels are its README labels: one fit serves both rows (``fit_of``);
-    labels that differ in one run train a second model."""
+def _dataset2():
+    """100 runs of the authors' Dataset2 (50 normal, 50 spurious) as its file and its test set,
+    and the smoke parameters that train on them alone."""
     import dataclasses
 
     from nwnlib import pipeline, trajlog
@@ -234,9 +234,20 @@ def test_a_replay_that_agrees_with_the_readme_reuses_its_fit(monkeypatch):
     p = pipeline.load(ROOT / "params.yaml", "smoke")
     p = dataclasses.replace(p, published=dataclasses.replace(p.published, datasets=("2",),
                                                              relabel=("2",)))
+    return files, p
+
+
+def test_a_replay_that_agrees_with_the_readme_reuses_its_fit(monkeypatch):
+    """Dataset2's replay labels are its README labels: one fit serves both rows (``fit_of``);
+    labels that differ in one run train a second model."""
+
+    from nwnlib import pipeline
+
+    files, p = _dataset2()
     fits = []
-    real_fit = pipeline._fit
-    monkeypatch.setattr(pipeline, "_fit", lambda *a, **k: fits.append(1) or real_fit(*a, **k))
+    real_fit_many = pipeline.fit_many
+    monkeypatch.setattr(pipeline, "fit_many",
+                        lambda tasks, *a, **k: fits.extend(tasks) or real_fit_many(tasks, *a, **k))
     rows = pipeline.published(p, files=files)["rows"]
     assert len(fits) == 1 and [(r["labels"], r["fit_of"]) for r in rows] == [
         ("readme", "readme"), ("replay", "readme")]
@@ -254,3 +265,27 @@ def test_a_replay_that_agrees_with_the_readme_reuses_its_fit(monkeypatch):
     rows = pipeline.published(p, files=files)["rows"]
     assert len(fits) == 2 and [r["fit_of"] for r in rows] == ["readme", "replay"]
     assert rows[1]["spurious"] == 51
+
+
+def test_two_workers_give_the_rows_of_one(monkeypatch):
+    """``parallel.workers`` trades wall time only: two fits in two worker processes give the rows
+    (held-out and test metrics, epochs, splits) of the same fits one after the other."""
+    import dataclasses
+
+    from nwnlib import pipeline
+    from nwnlib.experiments.config import ParallelParams
+
+    files, p = _dataset2()
+    real_labels = pipeline.published_labels
+    monkeypatch.setattr(pipeline, "published_labels",   # two different fits
+                        lambda k, t, s, relabel: [1 - v if relabel and i < 3 else v
+                                                  for i, v in enumerate(real_labels(k, t, s, relabel))])
+    got = {}
+    for workers in (1, 2):
+        q = dataclasses.replace(p, parallel=ParallelParams(workers=workers))
+        got[workers] = [{k: v for k, v in r.items() if k != "train_seconds"}
+                        for r in pipeline.published(q, files=files)["rows"]]
+    assert [r["fit_of"] for r in got[1]] == ["readme", "replay"]
+    assert got[2] == got[1]
+    with pytest.raises(ValueError, match="workers must be at least 1, got 0"):
+        ParallelParams(workers=0)

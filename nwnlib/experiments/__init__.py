@@ -1,9 +1,9 @@
 """What the notebooks run (DESIGN.md §9): the reproduction pipeline's stages as functions.
 
 ``config`` (``params.yaml`` as typed dataclasses), ``pipeline`` (the stages of Table I, the
-ablations, the published data), ``mining`` (the mission learner's stages), ``beyond``
-(experiments past the paper's §V), ``report`` (tables and the README's table blocks), ``plots``
-(figures).
+ablations, the published data), ``parallel`` (independent fits side by side), ``mining`` (the
+mission learner's stages), ``beyond`` (experiments past the paper's §V), ``report`` (tables and
+the README's table blocks), ``plots`` (figures).
 
 Layer rule: may import every layer below (``ltl``, ``core``, ``data``, ``lowlevel``,
 ``detect``); only ``nwnlib.cli`` sits above it.

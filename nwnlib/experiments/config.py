@@ -23,8 +23,8 @@ from ..ltl.learn import LearnParams
 
 __all__ = ["AblationParams", "BeyondParams", "CasesParams", "ConfigError", "EnvironmentParams",
            "GeneratorParams", "LearnParams", "LowLevelParams", "MineParams", "ModelConfig", "Params",
-           "PublishedParams", "SimulationParams", "SmokeParams", "TeamConfig", "TrainConfig",
-           "from_mapping", "load_params", "scaled"]
+           "ParallelParams", "PublishedParams", "SimulationParams", "SmokeParams", "TeamConfig",
+           "TrainConfig", "from_mapping", "load_params", "scaled"]
 
 T = TypeVar("T")
 
@@ -168,6 +168,18 @@ class MineParams:
 
 
 @dataclass(frozen=True)
+class ParallelParams:
+    """``parallel``: how many independent fits run at a time (``experiments.parallel``); the
+    results do not depend on it, so no stage lists it as a parameter."""
+
+    workers: int = 1
+
+    def __post_init__(self) -> None:
+        if self.workers < 1:
+            raise ValueError(f"workers must be at least 1, got {self.workers}")
+
+
+@dataclass(frozen=True)
 class SmokeParams:
     """``smoke``: what ``scale: smoke`` shrinks (the same graph at toy scale)."""
 
@@ -200,6 +212,7 @@ class Params:
     published: PublishedParams = field(default_factory=PublishedParams)
     beyond: BeyondParams = field(default_factory=BeyondParams)
     mine: MineParams = field(default_factory=MineParams)
+    parallel: ParallelParams = field(default_factory=ParallelParams)
     smoke: SmokeParams = field(default_factory=SmokeParams)
 
     @property

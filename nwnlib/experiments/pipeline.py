@@ -29,6 +29,7 @@ from ..core.env import Environment
 from ..core.env import load as load_env
 from ..data import authors, trajlog
 from .config import Params, load_params, scaled
+from .parallel import FitTask, fit_many
 
 __all__ = ["PROFILES", "ablation_run", "generate_case", "load", "load_tables", "lowlevel_tables",
            "monitor_scores", "published", "test_predictions", "train_case"]
@@ -326,42 +327,53 @@ def published(params: Params, root: str | Path = ".", progress: bool = False,
     ``files`` (from :func:`published_files`) saves reading them again. Where the replay gives a
     file and its test set the README's labels (Dataset2), the README's fit is reported for both
     (training is deterministic: a second fit would be the same); ``fit_of`` names the labels
-    each row's model was trained on. ``family``: the paper's detector or the team detector."""
+    each row's model was trained on. ``family``: the paper's detector or the team detector. The
+    fits run ``params.parallel.workers`` at a time (:func:`parallel.fit_many`: the same rows
+    with any number of workers but for ``train_seconds``)."""
     from ..detect import detectors, train
 
     files = files if files is not None else published_files(params, root)
     if files is None:
         return {"available": False, "data": str(params.published.data), "rows": []}
-    rows = []
+    plan = []   # (k, labels, y, y_test, index of the plan row whose fit it reuses or None)
+    first: dict[tuple, int] = {}   # (k, labels of the file and its test set) -> its plan row
     for k in params.published.datasets:
         trajs, segs = files[f"Dataset{k}_noisy"]
         tests, test_segs = files[f"Testset{k}_noisy"]
-        done: dict[tuple, dict[str, Any]] = {}   # labels of this file -> its row
         for labels in ("readme", "replay"):
             if labels == "replay" and k not in params.published.relabel:
                 continue
             relabel = labels == "replay"
             y = published_labels(k, trajs, segs, relabel)
             y_test = published_labels(k, tests, test_segs, relabel)
-            same = done.get((tuple(y), tuple(y_test)))
-            if same is not None:  # the replay agrees with the README: the fit would be the same
-                rows.append({**same, "labels": labels, "fit_of": same["labels"]})
-                continue
-            result = _fit(params, trajs, y, family_config(params, family), progress)
-            det = detectors.trained(result)
-            held_idx = list(result.split.test)
-            held = train.metrics([y[i] for i in held_idx], det.predict([trajs[i] for i in held_idx]),
-                                 result.threshold)
-            p = det.predict(tests)
-            rows.append({"dataset": f"Dataset{k}_noisy", "labels": labels, "n": len(y),
-                         "spurious": int(sum(y)), "test_n": len(y_test),
-                         "test_spurious": int(sum(y_test)),
-                         "heldout": _rounded(held),
-                         "testset": _rounded(train.metrics(y_test, p, result.threshold)),
-                         "epochs": len(result.history), "train_seconds": round(result.seconds, 1),
-                         "duplicates": result.split.duplicates,
-                         "conflicts": result.split.conflicts, "fit_of": labels})
-            done[(tuple(y), tuple(y_test))] = rows[-1]
+            key = (k, tuple(y), tuple(y_test))
+            plan.append((k, labels, y, y_test, first.get(key)))
+            first.setdefault(key, len(plan) - 1)
+    config = family_config(params, family)
+    fitted = [i for i, (*_, same) in enumerate(plan) if same is None]
+    results = dict(zip(fitted, fit_many(
+        [FitTask(files[f"Dataset{plan[i][0]}_noisy"][0], plan[i][2], config, params.train)
+         for i in fitted], params.parallel.workers, progress), strict=True))
+    rows = []
+    for i, (k, labels, y, y_test, same) in enumerate(plan):
+        if same is not None:  # the replay agrees with the README: the fit would be the same
+            rows.append({**rows[same], "labels": labels, "fit_of": rows[same]["labels"]})
+            continue
+        trajs, tests = files[f"Dataset{k}_noisy"][0], files[f"Testset{k}_noisy"][0]
+        result = results[i]
+        det = detectors.trained(result)
+        held_idx = list(result.split.test)
+        held = train.metrics([y[j] for j in held_idx], det.predict([trajs[j] for j in held_idx]),
+                             result.threshold)
+        p = det.predict(tests)
+        rows.append({"dataset": f"Dataset{k}_noisy", "labels": labels, "n": len(y),
+                     "spurious": int(sum(y)), "test_n": len(y_test),
+                     "test_spurious": int(sum(y_test)),
+                     "heldout": _rounded(held),
+                     "testset": _rounded(train.metrics(y_test, p, result.threshold)),
+                     "epochs": len(result.history), "train_seconds": round(result.seconds, 1),
+                     "duplicates": result.split.duplicates,
+                     "conflicts": result.split.conflicts, "fit_of": labels})
     return {"available": True, "data": str(params.published.data), "rows": rows,
             "limit": params.published_limit}
 
