@@ -26,7 +26,6 @@ import os
 import random
 import time
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -190,16 +189,8 @@ def explain(model: TeamDetector, trajectories: Sequence[Trajectory], vocab: Stat
 def save_checkpoint(path: str | os.PathLike, result: train.TrainResult,
                     tc: TrainConfig | None = None, extra: dict[str, Any] | None = None) -> None:
     """Weights, configurations, the state vocabulary (timing statistics included), threshold,
-    written atomically."""
-    ck = {"format": FORMAT, "state_dict": result.model.state_dict(),
-          "model_config": result.model.config_dict(),
-          "train_config": dataclasses.asdict(tc or TrainConfig()),
-          "vocab": result.vocab.to_dict(), "threshold": float(result.threshold),
-          "best_epoch": int(result.best_epoch), "extra": extra or {}}
-    p = Path(path)
-    tmp = p.with_name(f".{p.name}.tmp")
-    torch.save(ck, tmp)
-    os.replace(tmp, p)
+    written atomically (``train.save_checkpoint`` in this family's format)."""
+    train.save_checkpoint(path, result, tc, extra, fmt=FORMAT)
 
 
 def load_checkpoint(path: str | os.PathLike

@@ -413,9 +413,11 @@ def evaluate(result: TrainResult, trajectories: Sequence[Trajectory], y: Sequenc
 
 # -- checkpoints -------------------------------------------------------------------------------
 def save_checkpoint(path: str | os.PathLike, result: TrainResult,
-                    train: TrainConfig | None = None, extra: dict[str, Any] | None = None) -> None:
-    """Weights, configurations, vocabulary, threshold and split sizes, written atomically."""
-    ck = {"format": "nwnlib-detector-1", "state_dict": result.model.state_dict(),
+                    train: TrainConfig | None = None, extra: dict[str, Any] | None = None,
+                    fmt: str = "nwnlib-detector-1") -> None:
+    """Weights, configurations, vocabulary, threshold and split sizes, written atomically;
+    ``fmt`` names the detector family (``team.save_checkpoint`` passes its own)."""
+    ck = {"format": fmt, "state_dict": result.model.state_dict(),
           "model_config": result.model.config_dict(),
           "train_config": dataclasses.asdict(train or TrainConfig()),
           "vocab": result.vocab.to_dict(), "threshold": float(result.threshold),

@@ -220,39 +220,38 @@ def mine_published(params: Params, files: Mapping[str, tuple[list, list]] | None
     ``published_max_error`` budget and, for the files whose mission NOTES.md recovered, the
     replay labels; tested on ``TestsetK_noisy``; ``renew`` semantics (the rule the authors'
     files replay under)."""
-    from .pipeline import published_labels
+    from .pipeline import published_labelings
 
     if files is None:
         return {"available": False, "data": str(params.published.data), "rows": []}
     env = load_env("shopping_mall")
     lp = replace(params.mine.learner, max_conj=params.mine.published_max_conj)
     rows = []
-    for k in params.published.datasets:
-        trajs, segs = files[f"Dataset{k}_noisy"]
-        tests, test_segs = files[f"Testset{k}_noisy"]
-        for labels in ("readme", "replay"):
-            if labels == "replay" and k not in params.published.relabel:
-                continue
-            relabel = labels == "replay"
-            keep = _mission_runs(segs)
-            keep_t = _mission_runs(test_segs)
-            y = published_labels(k, trajs, segs, relabel)
-            y_t = published_labels(k, tests, test_segs, relabel)
-            tr = observation_traces([trajs[i] for i in keep], env, "renew", None, f"Dataset{k}_noisy")
-            te = observation_traces([tests[i] for i in keep_t], env, "renew", None, f"Testset{k}_noisy")
-            yy, yt = [y[i] for i in keep], [y_t[i] for i in keep_t]
-            budget = 0.0 if relabel else params.mine.published_max_error
-            t0 = time.perf_counter()
-            r = learn(tr, yy, replace(lp, max_error=budget))
-            seconds = time.perf_counter() - t0
-            mission = authors.MISSIONS.get(k)
-            rows.append({"dataset": f"Dataset{k}_noisy", "labels": labels, "n": len(yy),
-                         "formula": str(r.formula), "size": r.size, "choice": r.choice,
-                         "train_errors": r.train.errors,
-                         "test_f1": round(confusion(r.formula, te, yt).f1, 4), "test_n": len(yt),
-                         "mission": mission or "",
-                         "same_language": equivalent(r.formula, mission).equal if mission else None,
-                         "max_error": budget, "seconds": round(seconds, 2), "notes": list(r.notes)})
+    traces: dict[str, tuple] = {}   # k -> the mission runs' indices and traces (both labellings)
+    for k, labels, y, y_t in published_labelings(params, files):
+        if k not in traces:
+            (trajs, segs), (tests, test_segs) = files[f"Dataset{k}_noisy"], files[f"Testset{k}_noisy"]
+            keep, keep_t = _mission_runs(segs), _mission_runs(test_segs)
+            traces[k] = (keep, keep_t,
+                         observation_traces([trajs[i] for i in keep], env, "renew", None,
+                                            f"Dataset{k}_noisy"),
+                         observation_traces([tests[i] for i in keep_t], env, "renew", None,
+                                            f"Testset{k}_noisy"))
+        keep, keep_t, tr, te = traces[k]
+        relabel = labels == "replay"
+        yy, yt = [y[i] for i in keep], [y_t[i] for i in keep_t]
+        budget = 0.0 if relabel else params.mine.published_max_error
+        t0 = time.perf_counter()
+        r = learn(tr, yy, replace(lp, max_error=budget))
+        seconds = time.perf_counter() - t0
+        mission = authors.MISSIONS.get(k)
+        rows.append({"dataset": f"Dataset{k}_noisy", "labels": labels, "n": len(yy),
+                     "formula": str(r.formula), "size": r.size, "choice": r.choice,
+                     "train_errors": r.train.errors,
+                     "test_f1": round(confusion(r.formula, te, yt).f1, 4), "test_n": len(yt),
+                     "mission": mission or "",
+                     "same_language": equivalent(r.formula, mission).equal if mission else None,
+                     "max_error": budget, "seconds": round(seconds, 2), "notes": list(r.notes)})
     return {"available": True, "data": str(params.published.data), "rows": rows,
             "limit": params.published_limit}
 

@@ -291,6 +291,21 @@ def published_labels(k: str, trajectories, segments, relabel: bool) -> list[int]
     return out
 
 
+def published_labelings(params: Params, files: dict[str, tuple[list, list]]):
+    """``(k, labels, y, y_test)`` for each labelling the published stages evaluate: every
+    ``DatasetK_noisy`` and its ``TestsetK_noisy`` with the README labels (``readme``) and, where
+    NOTES.md recovered the mission (``published.relabel``), the replay labels (``replay``)."""
+    for k in params.published.datasets:
+        trajs, segs = files[f"Dataset{k}_noisy"]
+        tests, test_segs = files[f"Testset{k}_noisy"]
+        for labels in ("readme", "replay"):
+            if labels == "replay" and k not in params.published.relabel:
+                continue
+            relabel = labels == "replay"
+            yield (k, labels, published_labels(k, trajs, segs, relabel),
+                   published_labels(k, tests, test_segs, relabel))
+
+
 def _limited(trajectories, segments, limit: int | None):
     """The first ``limit`` trajectories of each segment (all when ``limit`` is None), with the
     segments renumbered: a smoke run keeps every label."""
@@ -337,18 +352,10 @@ def published(params: Params, root: str | Path = ".", progress: bool = False,
         return {"available": False, "data": str(params.published.data), "rows": []}
     plan = []   # (k, labels, y, y_test, index of the plan row whose fit it reuses or None)
     first: dict[tuple, int] = {}   # (k, labels of the file and its test set) -> its plan row
-    for k in params.published.datasets:
-        trajs, segs = files[f"Dataset{k}_noisy"]
-        tests, test_segs = files[f"Testset{k}_noisy"]
-        for labels in ("readme", "replay"):
-            if labels == "replay" and k not in params.published.relabel:
-                continue
-            relabel = labels == "replay"
-            y = published_labels(k, trajs, segs, relabel)
-            y_test = published_labels(k, tests, test_segs, relabel)
-            key = (k, tuple(y), tuple(y_test))
-            plan.append((k, labels, y, y_test, first.get(key)))
-            first.setdefault(key, len(plan) - 1)
+    for k, labels, y, y_test in published_labelings(params, files):
+        key = (k, tuple(y), tuple(y_test))
+        plan.append((k, labels, y, y_test, first.get(key)))
+        first.setdefault(key, len(plan) - 1)
     config = family_config(params, family)
     fitted = [i for i, (*_, same) in enumerate(plan) if same is None]
     results = dict(zip(fitted, fit_many(
