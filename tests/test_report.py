@@ -175,6 +175,9 @@ def test_pipeline_load_names_a_bad_scale(tmp_path):
     ("published", {"datasets": ["1", "2"], "relabel": ["1", "3"]}, "Dataset3 is not in datasets"),
     ("smoke", {"epoch": 1}, "unknown key"),
     ("beyond", {"cross_n": 7}, "even number"),
+    ("parallel", {"workers": 0}, "params.yaml: parallel: workers must be at least 1, got 0"),
+    ("parallel", {"wrokers": 2}, "parallel.wrokers: unknown key"),
+    ("train", {"device": "tpu"}, "params.yaml: train: train.device must be one of auto, cpu, cuda"),
 ])
 def test_new_sections_reject_bad_values(section, value, message):
     with pytest.raises(ConfigError, match=message):
