@@ -21,8 +21,11 @@ export PATH := $(abspath $(BIN)):$(PATH)
 test: setup lint
 	$(BIN)/pytest $(PYTEST_ARGS)
 
+# dvc repro, with the stages to run, [k/N] stage | elapsed | time left, and every fit's epochs
+# (nwnlib.experiments.reproduce); REPRO_ARGS go to dvc repro. Interrupted, it resumes.
+REPRO_ARGS ?=
 reproduce: setup
-	$(BIN)/dvc repro
+	$(BIN)/nwn reproduce $(REPRO_ARGS)
 
 setup: system-deps $(VENV)/.installed
 

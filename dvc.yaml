@@ -5,7 +5,7 @@ stages:
   model:
     cmd: >-
       mkdir -p build/notebooks &&
-      papermill -k python3 --cwd notebooks --no-progress-bar
+      papermill -k python3 --cwd notebooks --no-progress-bar --log-output
       notebooks/01_model_mission.ipynb build/notebooks/01_model_mission.ipynb
       -p scale ${scale} -p environment ${environment.name} -p seed ${seed}
       -p figures_dir ../figures
@@ -40,7 +40,7 @@ stages:
   lowlevel:
     cmd: >-
       mkdir -p build/notebooks &&
-      papermill -k python3 --cwd notebooks --no-progress-bar
+      papermill -k python3 --cwd notebooks --no-progress-bar --log-output
       notebooks/03_simulate_lowlevel.ipynb build/notebooks/03_simulate_lowlevel.ipynb
       -p scale ${scale} -p tables_dir ../build/lowlevel -p figures_dir ../figures
     deps:
@@ -76,7 +76,7 @@ stages:
     do:
       cmd: >-
         mkdir -p build/notebooks &&
-        papermill -k python3 --cwd notebooks --no-progress-bar
+        papermill -k python3 --cwd notebooks --no-progress-bar --log-output
         notebooks/02_generate_datasets.ipynb build/notebooks/02_generate_datasets_${item}.ipynb
         -p scale ${scale} -p case ${item} -p tables_dir ../build/lowlevel
         -p datasets_dir ../build/datasets -p figures_dir ../figures
@@ -115,7 +115,7 @@ stages:
     do:
       cmd: >-
         mkdir -p build/notebooks &&
-        papermill -k python3 --cwd notebooks --no-progress-bar
+        papermill -k python3 --cwd notebooks --no-progress-bar --log-output
         notebooks/04_train_detectors.ipynb build/notebooks/04_train_detectors_${item}.ipynb
         -p scale ${scale} -p case ${item} -p datasets_dir ../build/datasets
         -p models_dir ../build/models -p figures_dir ../figures
@@ -158,7 +158,7 @@ stages:
     do:
       cmd: >-
         mkdir -p build/notebooks &&
-        papermill -k python3 --cwd notebooks --no-progress-bar
+        papermill -k python3 --cwd notebooks --no-progress-bar --log-output
         notebooks/05_ablate_embeddings.ipynb build/notebooks/05_ablate_embeddings_${item}.ipynb
         -p scale ${scale} -p run ${item} -p datasets_dir ../build/datasets -p figures_dir ../figures
       deps:
@@ -192,7 +192,7 @@ stages:
     do:
       cmd: >-
         mkdir -p build/notebooks &&
-        papermill -k python3 --cwd notebooks --no-progress-bar
+        papermill -k python3 --cwd notebooks --no-progress-bar --log-output
         notebooks/05_ablate_embeddings.ipynb build/notebooks/05_ablate_embeddings_layers_${item}.ipynb
         -p scale ${scale} -p run layers_${item} -p datasets_dir ../build/datasets -p figures_dir ../figures
       deps:
@@ -223,7 +223,7 @@ stages:
   published:
     cmd: >-
       mkdir -p build/notebooks &&
-      papermill -k python3 --cwd notebooks --no-progress-bar
+      papermill -k python3 --cwd notebooks --no-progress-bar --log-output
       notebooks/06_compare_published_data.ipynb build/notebooks/06_compare_published_data.ipynb
       -p scale ${scale} -p root .. -p figures_dir ../figures
     deps:
@@ -261,7 +261,7 @@ stages:
   beyond:
     cmd: >-
       mkdir -p build/notebooks &&
-      papermill -k python3 --cwd notebooks --no-progress-bar
+      papermill -k python3 --cwd notebooks --no-progress-bar --log-output
       notebooks/07_go_beyond.ipynb build/notebooks/07_go_beyond.ipynb
       -p scale ${scale} -p datasets_dir ../build/datasets -p models_dir ../build/models
       -p tables_dir ../build/lowlevel -p figures_dir ../figures
@@ -348,7 +348,7 @@ stages:
   report:
     cmd: >-
       mkdir -p build/notebooks &&
-      papermill -k python3 --cwd notebooks --no-progress-bar
+      papermill -k python3 --cwd notebooks --no-progress-bar --log-output
       notebooks/08_report_tables.ipynb build/notebooks/08_report_tables.ipynb
       -p scale ${scale} -p figures_dir ../figures -p build_dir ../build
     deps:
@@ -415,7 +415,7 @@ stages:
     do:
       cmd: >-
         mkdir -p build/notebooks &&
-        papermill -k python3 --cwd notebooks --no-progress-bar
+        papermill -k python3 --cwd notebooks --no-progress-bar --log-output
         notebooks/04_train_detectors.ipynb build/notebooks/04_train_detectors_team_${item}.ipynb
         -p scale ${scale} -p case ${item} -p family team -p datasets_dir ../build/datasets
         -p models_dir ../build/models -p figures_dir ../figures
@@ -458,7 +458,7 @@ stages:
   published_team:
     cmd: >-
       mkdir -p build/notebooks &&
-      papermill -k python3 --cwd notebooks --no-progress-bar
+      papermill -k python3 --cwd notebooks --no-progress-bar --log-output
       notebooks/06_compare_published_data.ipynb build/notebooks/06_compare_published_data_team.ipynb
       -p scale ${scale} -p family team -p root .. -p figures_dir ../figures
     deps:
@@ -499,7 +499,7 @@ stages:
     do:
       cmd: >-
         mkdir -p build/notebooks &&
-        papermill -k python3 --cwd notebooks --no-progress-bar
+        papermill -k python3 --cwd notebooks --no-progress-bar --log-output
         notebooks/09_mine_missions.ipynb build/notebooks/09_mine_missions_${item}.ipynb
         -p scale ${scale} -p case ${item} -p datasets_dir ../build/datasets -p figures_dir ../figures
       deps:
@@ -537,7 +537,7 @@ stages:
   mine_published:
     cmd: >-
       mkdir -p build/notebooks &&
-      papermill -k python3 --cwd notebooks --no-progress-bar
+      papermill -k python3 --cwd notebooks --no-progress-bar --log-output
       notebooks/10_mine_published_files.ipynb build/notebooks/10_mine_published_files.ipynb
       -p scale ${scale} -p root .. -p figures_dir ../figures
     deps:
@@ -570,7 +570,7 @@ stages:
   table1:
     cmd: >-
       mkdir -p build/notebooks &&
-      papermill -k python3 --cwd notebooks --no-progress-bar
+      papermill -k python3 --cwd notebooks --no-progress-bar --log-output
       notebooks/11_report_table1.ipynb build/notebooks/11_report_table1.ipynb
       -p scale ${scale} -p figures_dir ../figures
     deps:

@@ -32,6 +32,12 @@ All timed parts run on ``--threads`` torch threads (default 2, ``torch.set_num_t
    case of ``--train-cases``, both trained to early stopping on the same split and machine in
    this run: fit seconds and epochs, test F1, inference trajectories/s (best of
    ``--predict-repeat``) and the ratios (goals: fit <= 2x the paper model's, inference >= 1x).
+9. The price of the head count (Table II's ``increased_heads``) and of attention dropout: one
+   training epoch of fit's loop on the ablation case (``--heads-case``, n=2000, the training
+   split) for 4 to 128 heads at the paper's dropout, and with the attention weights' dropout
+   alone switched off (``self_attn.dropout = 0``: PyTorch then takes its fused CPU attention
+   kernel instead of materialising the scores and drawing a Bernoulli mask over them); seconds,
+   attention scores per epoch, the share of the FLOP floor.
 
 Each section ends with its wall and CPU time, the CPU other processes took meanwhile and the
 load average: this machine may be shared, and a cpu/wall well under the thread count means
@@ -39,7 +45,7 @@ the numbers are inflated.
 
     python benchmarks/bench_train.py [--threads 2] [--probe-threads 1] [--epochs-timed 3]
                                      [--train-cases forbidden_zone,simultaneity] [--bs1-steps 300]
-                                     [--sections 1,2,3,4,5,6,8] [--whatif]
+                                     [--sections 1,2,3,4,5,6,8,9] [--whatif]
 """
 
 from __future__ import annotations
@@ -408,6 +414,46 @@ def bench_team(cache: dict, cases: list[str], threads: int, repeat: int) -> None
     print()
 
 
+def bench_heads(cache: dict, case: str, threads: int, peak: float) -> None:
+    print(f"## 9. an epoch by head count and attention dropout: {case}, n={N}, the paper model "
+          f"otherwise (d_model {ModelConfig().d_model}, dropout {ModelConfig().dropout}), "
+          f"{threads} threads")
+    print()
+    meter = Meter()
+    trajs, y, _ = dataset(case, cache)
+    tc = TrainConfig(threads=threads)
+    s = train.split(trajs, y, tc.seed, tc.val_fraction, tc.test_fraction)
+    lengths = [sum(len(st) for st in t) for t in trajs]
+    vocab = Vocabulary.fit([trajs[i] for i in s.train])
+    y_t = torch.tensor([float(v) for v in y])
+    rows, base = [], None
+    for heads, attn_dropout in ((4, True), (16, True), (32, True), (64, True), (128, True),
+                                (4, False), (128, False)):
+        cfg = ModelConfig(heads=heads)
+        train._deterministic(tc.seed, threads)
+        model = Detector(cfg, vocab)
+        if not attn_dropout:
+            for layer in model.encoder.layers:
+                layer.self_attn.dropout = 0.0
+        opt = torch.optim.Adam(model.parameters(), lr=tc.lr)
+        batches = train._encoded(trajs, train._batches(s.train, lengths, tc.batch_size,
+                                                       random.Random(tc.seed)), vocab, lengths, heads)
+        shapes = [batch_shape(b) for _, parts in batches for _, b in parts]
+        scores = sum(bsz * heads * length * length for bsz, length, _ in shapes) * cfg.layers
+        f_real = flops(cfg, model.width, shapes, training=True)[0]
+        t0 = time.perf_counter()
+        train._epoch(model, opt, nn.BCEWithLogitsLoss(), y_t, batches, random.Random(tc.seed))
+        t = time.perf_counter() - t0
+        base = base or t
+        rows.append([str(heads), str(cfg.d_model // heads), "on" if attn_dropout else "off",
+                     f"{scores / 1e6:,.0f}", f"{t:.1f}", f"{t / base:.2f}",
+                     f"{100 * f_real / peak / 1e9 / t:.0f} %"])
+    table(["heads", "dims per head", "attention dropout", "attention scores per epoch (M)",
+           "epoch s", "ratio to 4 heads", "FLOP floor / epoch"], rows)
+    print(meter.line(threads))
+    print()
+
+
 # -- 4. inference ----------------------------------------------------------------------------
 def bench_predict(st: Setup, threads: int, peak: float, repeat: int) -> None:
     trajs, vocab, model = st.trajectories, st.vocab, st.model
@@ -681,7 +727,8 @@ def main() -> None:
     ap.add_argument("--bs1-steps", type=int, default=300,
                     help="batch-size-1 steps timed in section 5 (0: the full epoch)")
     ap.add_argument("--top-ops", type=int, default=15, help="rows of the operator table in section 6")
-    ap.add_argument("--sections", default="1,2,3,4,5,6,8", help="sections to run (2 is needed by 4-7)")
+    ap.add_argument("--sections", default="1,2,3,4,5,6,8,9", help="sections to run (2 is needed by 4-7)")
+    ap.add_argument("--heads-case", default="simultaneity", help="case of section 9 (Table II's)")
     ap.add_argument("--whatif", action="store_true", help="also run section 7")
     ap.add_argument("--whatif-rounds", type=int, default=2, help="best of WHATIF_ROUNDS in section 7")
     args = ap.parse_args()
@@ -712,6 +759,8 @@ def main() -> None:
     if 8 in sections:
         bench_team(cache, [c for c in args.train_cases.split(",") if c], args.threads,
                    args.predict_repeat)
+    if 9 in sections:
+        bench_heads(cache, args.heads_case, args.threads, peak)
     if st is not None:
         if 4 in sections:
             bench_predict(st, args.threads, peak, args.predict_repeat)

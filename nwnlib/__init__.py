@@ -38,9 +38,10 @@ MODULES: dict[str, str] = {
     "encoding": "detect", "model": "detect", "train": "detect", "detector_params": "detect",
     "baselines": "detect", "attribution": "detect", "localise": "detect", "oracle": "detect",
     "conditioned": "detect", "state": "detect", "team": "detect", "detectors": "detect",
+    "progress": "detect",
     "config": "experiments", "pipeline": "experiments", "beyond": "experiments",
     "report": "experiments", "plots": "experiments", "mining": "experiments",
-    "parallel": "experiments",
+    "parallel": "experiments", "reproduce": "experiments",
 }
 
 __all__ = ["MODULES", "__version__", *MODULES]

@@ -444,7 +444,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--segments", help="segments as START:END=LABEL,..., e.g. 0:1000=0,1000:2000=1")
     p.add_argument("--out", required=True, help="dataset directory to write")
     p.set_defaults(func=_cmd_authors_dataset)
+
+    p = sub.add_parser("reproduce", help="run the pipeline (dvc repro) saying what runs and how far "
+                       "it is", description="`make reproduce`: dvc repro with the stages to run, "
+                       "their expected seconds, and [k/N] stage | elapsed | time left at each "
+                       "stage; an interrupted run resumes at its first unfinished stage.")
+    p.add_argument("--root", default=".", help="the repository (.)")
+    p.add_argument("dvc_args", nargs=argparse.REMAINDER,
+                   help="passed on to dvc repro, e.g. a stage name or --force")
+    p.set_defaults(func=_cmd_reproduce)
     return parser
+
+
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    from .experiments import reproduce
+
+    return reproduce.run(args.dvc_args, args.root)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -1,6 +1,8 @@
-"""The reproduction pipeline end to end (issue "Reproduction"): ``dvc repro`` at smoke scale in
-a copy of the working tree, its outputs, nbval over the notebooks in that copy (where the
-pipeline's build/ exists), and ``dvc status`` of the repository itself.
+"""The reproduction pipeline end to end (issue "Reproduction"): ``make reproduce``'s command
+(``nwn reproduce``, i.e. ``dvc repro`` with progress) at smoke scale in a copy of the working
+tree, interrupted by a Ctrl-C inside a stage and run again (it resumes: the finished stages are not
+run again), its outputs, nbval over the notebooks in that copy (where the pipeline's build/
+exists), and ``dvc status`` of the repository itself.
 
 The smoke graph is the whole graph of ``dvc.yaml`` with ``scale: smoke``: every stage and every
 notebook runs, with few trajectories, 1 epoch and 2 simulator samples per move.
@@ -11,9 +13,12 @@ from __future__ import annotations
 import csv
 import json
 import os
+import re
 import shutil
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -48,8 +53,29 @@ def copy_tree(dest: Path) -> Path:
     return dest
 
 
+INTERRUPTED = "train@forbidden_zone"   # the stage the Ctrl-C stops (after model, lowlevel, generate)
+
+
+def _reproduce(copy: Path, interrupt_at: str | None = None) -> tuple[int, str]:
+    """``nwn reproduce`` in ``copy``: its exit status and output; with ``interrupt_at``, a
+    Ctrl-C (SIGINT to its process group, as a terminal sends it) 2 s into that stage."""
+    proc = subprocess.Popen([str(BIN / "nwn"), "reproduce"], cwd=copy, env=_env(copy),
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            start_new_session=True)
+    lines = []
+    for line in proc.stdout:
+        lines.append(line)
+        if interrupt_at and line.startswith(f"Running stage '{interrupt_at}'"):
+            time.sleep(2)
+            os.killpg(proc.pid, signal.SIGINT)
+            interrupt_at = None
+    return proc.wait(timeout=600), "".join(lines)
+
+
 @pytest.fixture(scope="module")
-def smoke_repo(tmp_path_factory) -> Path:
+def smoke_run(tmp_path_factory) -> tuple[Path, str, str]:
+    """The smoke graph in a copy: interrupted in :data:`INTERRUPTED`, then resumed. The copy
+    and the two outputs."""
     copy = copy_tree(tmp_path_factory.mktemp("repo"))
     for stale in (copy / "figures").glob("**/*"):
         if stale.is_file():
@@ -57,10 +83,39 @@ def smoke_repo(tmp_path_factory) -> Path:
     params = yaml.safe_load((copy / "params.yaml").read_text())
     params["scale"] = "smoke"
     (copy / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
-    run = subprocess.run([str(BIN / "dvc"), "repro"], cwd=copy, env=_env(copy),
-                         capture_output=True, text=True)
-    assert run.returncode == 0, run.stdout[-4000:] + run.stderr[-4000:]
-    return copy
+    rc, first = _reproduce(copy, INTERRUPTED)
+    assert rc != 0 and "[10/" in first, first[-4000:]
+    rc, resumed = _reproduce(copy)
+    assert rc == 0, resumed[-8000:]
+    return copy, first, resumed
+
+
+@pytest.fixture(scope="module")
+def smoke_repo(smoke_run) -> Path:
+    return smoke_run[0]
+
+
+def test_an_interrupted_reproduce_resumes_at_the_stage_it_stopped_in(smoke_run):
+    copy, first, resumed = smoke_run
+    finished = ["model", "lowlevel", *(f"generate@{c}" for c in CASES)]
+    assert "Run it again to resume" in first and f"from {INTERRUPTED}" in first, first[-2000:]
+    for stage in finished:   # done before the Ctrl-C: each ran once, and not again
+        assert f"Running stage '{stage}':" in first and f"Running stage '{stage}':" not in resumed
+    plan = [line for line in resumed.splitlines() if re.match(r"\[\d+/\d+\] ", line)]
+    assert plan[0].startswith("[1/") and f"] {INTERRUPTED} |" in plan[0], plan[:2]
+    n = int(plan[0].split("/")[1].split("]")[0])
+    assert len(plan) == n and resumed.rstrip().endswith(f"{n} stages run"), resumed[-500:]
+    times = json.loads((copy / "build" / "stage_seconds.json").read_text())["smoke"]
+    assert set(finished) <= set(times) and all(v > 0 for v in times.values())
+    assert "stages to run, expected about" in first.splitlines()[0]
+
+
+def test_reproduce_shows_every_fits_epochs(smoke_run):
+    _, _, resumed = smoke_run
+    # papermill --log-output forwards the notebooks' output; each fit prints its epochs
+    assert "paper forbidden_zone: epoch 1/1" in resumed and "team recurrency: epoch 1/1" in resumed
+    assert "conditioned: epoch 1/1" in resumed and "ablation onehot: epoch 1/1" in resumed
+    assert "paper Dataset1 readme (1/" in resumed
 
 
 def test_smoke_repro_writes_table1_with_seven_cases(smoke_repo):

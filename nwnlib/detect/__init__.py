@@ -6,7 +6,7 @@ configurations), ``train`` (fitting, early stopping, evaluation, checkpoints), `
 a flag comes from), ``oracle`` (the likelihood-ratio reference of the generator's timing),
 ``conditioned`` (a detector conditioned on the mission), ``state`` and ``team`` (the team detector:
 step tokens of the team's state and timing, a GRU), ``detectors`` (both families behind one
-interface).
+interface), ``progress`` (a fit's epochs as lines or a bar).
 
 Layer rule: imports ``nwnlib.ltl``, ``nwnlib.core.env`` and the log side of ``nwnlib.data``
 (``trajlog``, ``cases``, ``durations``, ``authors``); the detectors work on logs, never on nets

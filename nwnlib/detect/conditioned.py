@@ -24,6 +24,7 @@ from torch import nn
 
 from .. import ltl
 from ..data.trajlog import Trajectory
+from . import progress as progress_
 from . import train
 from .detector_params import ModelConfig, TrainConfig
 from .encoding import Batch, Vocabulary, encode, sinusoidal
@@ -208,7 +209,8 @@ def predict(model: ConditionedDetector, trajectories: Sequence[Trajectory],
 
 
 def fit(trajectories: Sequence[Trajectory], y: Sequence[int], missions: Sequence[str],
-        split: train.Split, config: ModelConfig, tc: TrainConfig) -> ConditionedResult:
+        split: train.Split, config: ModelConfig, tc: TrainConfig,
+        progress: bool | str = False) -> ConditionedResult:
     """Train on ``split.train`` with early stopping on the validation loss and the threshold
     fitted on ``split.val`` (as ``train.fit``); ``missions[i]`` is trajectory i's mission."""
     t0 = time.perf_counter()
@@ -230,6 +232,6 @@ def fit(trajectories: Sequence[Trajectory], y: Sequence[int], missions: Sequence
     vocab.unknown.clear()
     val_y = np.array([y[i] for part, _ in val for i in part])
     history, best_epoch, val_p = train._optimise(model, opt, loss_fn, y_t, batches, val, val_y, tc,
-                                                 rng)
+                                                 rng, progress_.epochs(tc.epochs, progress))
     return ConditionedResult(model, vocab, train.best_threshold(val_y, val_p), history, best_epoch,
                              time.perf_counter() - t0)

@@ -36,7 +36,7 @@ def config_of(name: str) -> ModelConfig | TeamConfig:
 
 def fit(trajectories: Sequence[Trajectory], y: Sequence[int], config: ModelConfig | TeamConfig | str,
         tc: TrainConfig | None = None, data_split: train.Split | None = None,
-        progress: bool = False) -> train.TrainResult:
+        progress: bool | str = False) -> train.TrainResult:
     """Train the detector of ``config`` (either family) on the same split rules."""
     cfg = config_of(config) if isinstance(config, str) else config
     if isinstance(cfg, TeamConfig):

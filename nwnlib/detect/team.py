@@ -33,6 +33,7 @@ import torch
 from torch import nn
 
 from ..data.trajlog import Trajectory
+from . import progress as progress_
 from . import train
 from .attribution import Explanation
 from .detector_params import TeamConfig, TrainConfig
@@ -102,7 +103,7 @@ def _batches(trajectories, groups, vocab) -> list[tuple[list[int], list[tuple[li
 
 def fit(trajectories: Sequence[Trajectory], y: Sequence[int], config: TeamConfig | None = None,
         tc: TrainConfig | None = None, data_split: train.Split | None = None,
-        progress: bool = False) -> train.TrainResult:
+        progress: bool | str = False) -> train.TrainResult:
     """Train a team detector on the split of :func:`train.split` (the paper model's split for the
     same seed and fractions); the timing statistics come from the training split's normal runs
     only, so validation and test runs never move them."""
@@ -130,7 +131,7 @@ def fit(trajectories: Sequence[Trajectory], y: Sequence[int], config: TeamConfig
     val_y = np.array([y[i] for g, _ in val_batches for i in g])
     history, best_epoch, val_p = train._optimise(model, opt, loss_fn, y_t, train_batches,
                                                  val_batches, val_y, tc, rng,
-                                                 train._bar(tc.epochs, progress))
+                                                 progress_.epochs(tc.epochs, progress))
     threshold = train.best_threshold(val_y, val_p)
     return train.TrainResult(model, vocab, threshold, s, history, best_epoch,
                              time.perf_counter() - t0)

@@ -34,6 +34,7 @@ from torch import nn
 
 from ..data import trajlog
 from ..data.trajlog import Trajectory
+from . import progress as progress_
 from .detector_params import CONFIGS, ModelConfig, TrainConfig
 from .encoding import Batch, Vocabulary, encode
 from .model import Detector
@@ -199,8 +200,9 @@ def _deterministic(seed: int, threads: int) -> None:
 
 def fit(trajectories: Sequence[Trajectory], y: Sequence[int], config: ModelConfig | str = "paper",
         train: TrainConfig | None = None, data_split: Split | None = None,
-        progress: bool = False) -> TrainResult:
-    """Train a detector (see the module docstring); the test split is left untouched."""
+        progress: bool | str = False) -> TrainResult:
+    """Train a detector (see the module docstring); the test split is left untouched.
+    ``progress``: ``False``, ``True`` or the fit's label (:func:`nwnlib.detect.progress.epochs`)."""
     cfg = CONFIGS[config] if isinstance(config, str) else config
     tc = train or TrainConfig()
     s = data_split or split(trajectories, y, tc.seed, tc.val_fraction, tc.test_fraction)
@@ -224,7 +226,7 @@ def fit(trajectories: Sequence[Trajectory], y: Sequence[int], config: ModelConfi
     vocab.unknown.clear()  # validation ids unseen in training are expected; do not report them later
     val_y = np.array([y[i] for g, _ in val_batches for i in g])
     history, best_epoch, val_p = _optimise(model, opt, loss_fn, y_t, train_batches, val_batches,
-                                           val_y, tc, rng, _bar(tc.epochs, progress))
+                                           val_y, tc, rng, progress_.epochs(tc.epochs, progress))
     threshold = best_threshold(val_y, val_p)
     return TrainResult(model, vocab, threshold, s, history, best_epoch, time.perf_counter() - t0)
 
@@ -281,7 +283,7 @@ def _optimise(model: nn.Module, opt: torch.optim.Optimizer, loss_fn: nn.Module, 
     leave ``model`` at its best epoch, on the CPU. Training runs on ``tc.device``
     (:func:`resolve_device`). Returns the history, the best epoch and the validation
     probabilities of the best model."""
-    bar = bar or _NoBar()
+    bar = bar or progress_.NoProgress()
     device = resolve_device(tc.device)
     if device.type != "cpu":   # the parameters move in place: ``opt`` keeps them
         model.to(device)
@@ -476,22 +478,3 @@ def curves_csv(history: Sequence[dict[str, float]]) -> str:
     w.writeheader()
     w.writerows(history)
     return buf.getvalue()
-
-
-class _NoBar:
-    def update(self, k: int) -> None:
-        pass
-
-    def set_postfix(self, **kw) -> None:
-        pass
-
-    def close(self) -> None:
-        pass
-
-
-def _bar(total: int, enabled: bool):
-    if not enabled:
-        return _NoBar()
-    from tqdm import tqdm
-
-    return tqdm(total=total, desc="epochs", unit="epoch", leave=False)

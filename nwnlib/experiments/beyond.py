@@ -75,7 +75,7 @@ def pooled(cases, tc) -> tuple[list, list[int], list[str], Any, dict[str, list[i
     return trajs, y, missions, train.Split(*(tuple(p) for p in parts)), tests
 
 
-def conditioned(params: Params, datasets_dir: str | Path) -> dict[str, Any]:
+def conditioned(params: Params, datasets_dir: str | Path, progress: bool = True) -> dict[str, Any]:
     """One mission-conditioned detector trained on every case's training split (at most
     ``beyond.conditioned_epochs`` epochs); its test metrics per case (the per-case models'
     splits) and on the :data:`HELD_OUT` missions (``beyond.held_out_n`` runs each), generated
@@ -91,7 +91,7 @@ def conditioned(params: Params, datasets_dir: str | Path) -> dict[str, Any]:
         {c: (d.trajectories, d.y, d.meta["missions"]["normal"]) for c, d in datasets.items()},
         params.train)
     tc = dataclasses.replace(params.train, epochs=params.beyond.conditioned_epochs)
-    result = cond.fit(trajs, y, missions, split, params.model, tc)
+    result = cond.fit(trajs, y, missions, split, params.model, tc, progress and "conditioned")
     per_case = {}
     for case, idx in tests.items():
         p = cond.predict(result.model, [trajs[i] for i in idx], [missions[i] for i in idx],
@@ -109,7 +109,8 @@ def conditioned(params: Params, datasets_dir: str | Path) -> dict[str, Any]:
             "threshold": round(float(result.threshold), 4), "cases": per_case, "held_out": held}
 
 
-def cross_environment(params: Params, models_dir: str | Path) -> dict[str, Any]:
+def cross_environment(params: Params, models_dir: str | Path,
+                      progress: bool = True) -> dict[str, Any]:
     """Each case generated on ``beyond.other_environment`` (``beyond.cross_n`` runs; nominal
     durations with noise: no VMAS table there); the mall's per-case model tested on its test
     split, and a model trained there (same split)."""
@@ -129,7 +130,8 @@ def cross_environment(params: Params, models_dir: str | Path) -> dict[str, Any]:
             warnings.simplefilter("always")
             p = train.predict(model, test, vocab)
         unknown = [str(w.message) for w in caught]
-        there = train.fit(d.trajectories, y, params.model, params.train, data_split=s)
+        there = train.fit(d.trajectories, y, params.model, params.train, data_split=s,
+                          progress=progress and f"{env_name} {case}")
         rows[case] = {"mall_model": _rounded(train.metrics([y[i] for i in s.test], p, threshold)),
                       "mall_model_warnings": unknown,
                       "trained_here": _rounded(train.evaluate(there, d.trajectories, y)),

@@ -24,23 +24,27 @@ __all__ = ["FitTask", "fit_many"]
 
 @dataclass(frozen=True)
 class FitTask:
-    """One fit: its runs, labels, detector configuration (``detectors.fit``'s) and training."""
+    """One fit: its runs, labels, detector configuration (``detectors.fit``'s) and training;
+    ``label`` names it in the progress lines."""
 
     trajectories: Sequence[Trajectory]
     y: Sequence[int]
     config: Any
     train: TrainConfig
+    label: str = "fit"
 
 
 def _fit(task: FitTask, progress: bool):
     from ..detect import detectors
 
-    return detectors.fit(task.trajectories, task.y, task.config, task.train, progress=progress)
+    return detectors.fit(task.trajectories, task.y, task.config, task.train,
+                         progress=progress and task.label)
 
 
 def fit_many(tasks: Sequence[FitTask], workers: int = 1, progress: bool = False) -> list:
     """The ``TrainResult`` of every task, in order; ``workers`` fits at a time (1: in this
-    process, one after the other, with progress bars when ``progress``).
+    process, one after the other). With ``progress`` every fit reports its epochs under its
+    label (:mod:`nwnlib.detect.progress`; a worker's lines interleave with the others').
 
     >>> fit_many([], workers=2)
     []
@@ -58,4 +62,4 @@ def fit_many(tasks: Sequence[FitTask], workers: int = 1, progress: bool = False)
                       "(benchmarks/bench_parallel.py)", stacklevel=2)
 
     return Parallel(n_jobs=min(workers, len(tasks)), backend="loky")(
-        delayed(_fit)(t, False) for t in tasks)
+        delayed(_fit)(t, progress) for t in tasks)

@@ -128,7 +128,7 @@ def _inference_speed(result, trajectories) -> float:
     return len(trajectories) / max(time.perf_counter() - t0, 1e-9)
 
 
-def _fit(params: Params, trajectories, y, config, progress: bool):
+def _fit(params: Params, trajectories, y, config, progress: bool | str):
     from ..detect import detectors
 
     return detectors.fit(trajectories, y, config, params.train, progress=progress)
@@ -152,7 +152,7 @@ def _validation(result) -> dict[str, float]:
 
 
 def train_case(params: Params, case: str, data_dir: str | Path, model_path: str | Path,
-               progress: bool = False, family: str = "paper") -> dict[str, Any]:
+               progress: bool = True, family: str = "paper") -> dict[str, Any]:
     """Train the detector of ``case`` (``family``: the paper's, or the team detector) on its
     dataset; evaluate it, the monitor and the baseline on the test split; save the checkpoint
     (with its curves as ``<model>.curves.csv``)."""
@@ -162,7 +162,7 @@ def train_case(params: Params, case: str, data_dir: str | Path, model_path: str 
     data = trajlog.read_dataset(data_dir)
     y = data.y
     config = family_config(params, family)
-    result = _fit(params, data.trajectories, y, config, progress)
+    result = _fit(params, data.trajectories, y, config, progress and f"{family} {case}")
     test_idx = list(result.split.test)
     test_trajs = [data.trajectories[i] for i in test_idx]
     y_test = [y[i] for i in test_idx]
@@ -222,7 +222,7 @@ def test_predictions(model_path: str | Path, data_dir: str | Path
 
 # -- ablation ----------------------------------------------------------------------------------
 def ablation_run(params: Params, data_dir: str | Path, run: str, paper_row: dict[str, Any],
-                 progress: bool = False) -> dict[str, Any]:
+                 progress: bool = True) -> dict[str, Any]:
     """One row of Table II or of the choice of L, on the ablation case's dataset and the split of
     the train stage. ``run`` is an ablation of ``ablation.configs`` (``params.model`` with it
     applied, at most ``ablation.epochs`` epochs) or ``layers_N`` (``params.model`` with N layers,
@@ -257,7 +257,7 @@ def ablation_run(params: Params, data_dir: str | Path, run: str, paper_row: dict
     if len(data.y) != paper_row["n"]:
         raise ValueError(f"{data_dir} has {len(data.y)} runs, the train stage's result "
                          f"{paper_row['n']}: not the dataset it was trained on")
-    result = train.fit(data.trajectories, data.y, config, tc, progress=progress)
+    result = train.fit(data.trajectories, data.y, config, tc, progress=progress and f"ablation {run}")
     m = train.evaluate(result, data.trajectories, data.y)
     return {**row, **_rounded(m), "epochs": len(result.history), "best_epoch": result.best_epoch,
             "train_seconds": round(result.seconds, 1), **_validation(result),
@@ -333,7 +333,7 @@ def published_files(params: Params, root: str | Path = ".") -> dict[str, tuple[l
             for k in params.published.datasets for name in (f"Dataset{k}_noisy", f"Testset{k}_noisy")}
 
 
-def published(params: Params, root: str | Path = ".", progress: bool = False,
+def published(params: Params, root: str | Path = ".", progress: bool = True,
               files: dict[str, tuple[list, list]] | None = None,
               family: str = "paper") -> dict[str, Any]:
     """The detector trained on each published DatasetK_noisy (held-out 10 %) and tested on
@@ -359,8 +359,9 @@ def published(params: Params, root: str | Path = ".", progress: bool = False,
     config = family_config(params, family)
     fitted = [i for i, (*_, same) in enumerate(plan) if same is None]
     results = dict(zip(fitted, fit_many(
-        [FitTask(files[f"Dataset{plan[i][0]}_noisy"][0], plan[i][2], config, params.train)
-         for i in fitted], params.parallel.workers, progress), strict=True))
+        [FitTask(files[f"Dataset{plan[i][0]}_noisy"][0], plan[i][2], config, params.train,
+                 f"{family} Dataset{plan[i][0]} {plan[i][1]} ({n + 1}/{len(fitted)})")
+         for n, i in enumerate(fitted)], params.parallel.workers, progress), strict=True))
     rows = []
     for i, (k, labels, y, y_test, same) in enumerate(plan):
         if same is not None:  # the replay agrees with the README: the fit would be the same
