@@ -1,6 +1,6 @@
 """The FLOP accounting of ``benchmarks/``: ``bench_train.flops`` (the FLOP formula every floor
-uses) against torch's own counter, and ``bench_pipeline``'s rebuilt batches against the batches
-``train.fit`` builds."""
+uses) against torch's own counter, ``bench_pipeline``'s rebuilt batches against the batches
+``train.fit`` builds, and ``bench_patience``'s replay of early stopping against real fits."""
 
 from __future__ import annotations
 
@@ -18,6 +18,7 @@ from nwnlib.detect.encoding import Vocabulary, encode
 from nwnlib.detect.model import Detector, token_width
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+import bench_patience  # noqa: E402
 import bench_pipeline  # noqa: E402
 import bench_train  # noqa: E402
 
@@ -114,3 +115,22 @@ def test_read_metrics_names_the_file_and_key(tmp_path):
     (metrics / "beyond.json").write_text(json.dumps(beyond))
     with pytest.raises(ValueError, match=r"beyond\.json: no key 'conditioned'"):
         bench_pipeline.read_metrics(metrics, params)
+
+
+def test_patience_replay_is_what_a_shorter_patience_fits(runs):
+    """A fit with patience 1 and one with patience 2 stop and keep the epochs that the replay of
+    a longer fit's validation losses says, with the same losses up to there (the model of an
+    epoch does not depend on the patience)."""
+    trajs, y = runs
+    cfg = ModelConfig(d_model=16, heads=2, ff=16, layers=1, head_hidden=8)
+    tc = TrainConfig(epochs=8, patience=8, threads=1, lr=3e-3)
+    long = train.fit(trajs, y, cfg, tc)
+    losses = [h["val_loss"] for h in long.history]
+    assert bench_patience.replay(losses, 8, tc.min_delta, 8) == (len(long.history),
+                                                                 long.best_epoch)
+    for patience in (1, 2):
+        short = train.fit(trajs, y, cfg, TrainConfig(epochs=8, patience=patience, threads=1,
+                                                     lr=3e-3))
+        assert bench_patience.replay(losses, patience, tc.min_delta, 8) == (
+            len(short.history), short.best_epoch)
+        assert len(short.history) < 8 and short.history == long.history[:len(short.history)]
