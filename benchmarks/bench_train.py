@@ -38,6 +38,9 @@ All timed parts run on ``--threads`` torch threads (default 2, ``torch.set_num_t
    alone switched off (``self_attn.dropout = 0``: PyTorch then takes its fused CPU attention
    kernel instead of materialising the scores and drawing a Bernoulli mask over them); seconds,
    attention scores per epoch, the share of the FLOP floor.
+10. (not in the default sections: minutes of compilation) ``torch.compile(model, dynamic=True)``
+   (inductor's C++ kernels, length buckets as dynamic shapes) against eager on section 2's
+   setup: ``--epochs-timed`` epochs each, the first of the compiled model including compilation.
 
 Each section ends with its wall and CPU time, the CPU other processes took meanwhile and the
 load average: this machine may be shared, and a cpu/wall well under the thread count means
@@ -454,6 +457,25 @@ def bench_heads(cache: dict, case: str, threads: int, peak: float) -> None:
     print()
 
 
+def bench_compile(cache: dict, threads: int, n_epochs: int) -> None:
+    print(f"## 10. torch.compile against eager: {CASE}, n={N}, the paper model, {threads} threads")
+    print()
+    meter = Meter()
+    trajs, y, _ = dataset(CASE, cache)
+    rows = []
+    for mode in ("eager", "compiled"):
+        st = Setup(trajs, y, TrainConfig(threads=threads))
+        if mode == "compiled":
+            st.model = torch.compile(st.model, dynamic=True)
+        for e in range(n_epochs):
+            t0 = time.perf_counter()
+            loss = st.epoch()
+            rows.append([mode, str(e + 1), f"{time.perf_counter() - t0:.1f}", f"{loss:.4f}"])
+    table(["model", "epoch", "seconds", "train loss"], rows)
+    print(meter.line(threads))
+    print()
+
+
 # -- 4. inference ----------------------------------------------------------------------------
 def bench_predict(st: Setup, threads: int, peak: float, repeat: int) -> None:
     trajs, vocab, model = st.trajectories, st.vocab, st.model
@@ -761,6 +783,8 @@ def main() -> None:
                    args.predict_repeat)
     if 9 in sections:
         bench_heads(cache, args.heads_case, args.threads, peak)
+    if 10 in sections:
+        bench_compile(cache, args.threads, args.epochs_timed)
     if st is not None:
         if 4 in sections:
             bench_predict(st, args.threads, peak, args.predict_repeat)
