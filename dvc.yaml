@@ -238,6 +238,7 @@ stages:
       - nwnlib/detect/train.py
       - nwnlib/detect/detector_params.py
       - nwnlib/experiments/pipeline.py
+      - nwnlib/experiments/parallel.py
       - nwnlib/experiments/report.py
     params:
       - scale
@@ -308,6 +309,7 @@ stages:
       - nwnlib/detect/train.py
       - nwnlib/detect/detector_params.py
       - nwnlib/experiments/pipeline.py
+      - nwnlib/experiments/parallel.py
       - nwnlib/experiments/plots.py
     params:
       - scale
@@ -474,6 +476,7 @@ stages:
       - nwnlib/detect/train.py
       - nwnlib/detect/detector_params.py
       - nwnlib/experiments/pipeline.py
+      - nwnlib/experiments/parallel.py
       - nwnlib/experiments/report.py
     params:
       - scale

@@ -449,3 +449,39 @@ def test_robot_timing_rejects_more_than_one_anomalous_robot(tmp_path):
     with pytest.raises(ValueError, match=r"generator.low_level.anomalous_robots: .* got 2"):
         robot_timing(dataclasses.replace(params, generator=gen), tmp_path / "ll", tmp_path / "m.pt",
                      tmp_path / "tables")
+
+
+def test_cross_environment_rows_are_the_same_with_two_workers(tmp_path):
+    """The office-floor fits go through ``parallel.fit_many``: two workers give the rows of one
+    (but for the seconds), and every row's model is the one the mall's checkpoint was tested
+    beside (the split of ``train.split``)."""
+    import dataclasses
+
+    from nwnlib import pipeline
+    from nwnlib.experiments.beyond import cross_environment
+    from nwnlib.experiments.config import ParallelParams
+
+    params = pipeline.load(scale="smoke")
+    cases = ["forbidden_zone", "mutual_exclusion"]
+    params = dataclasses.replace(params, cases=dataclasses.replace(params.cases, names=cases),
+                                 model=TINY)
+    for case in cases:   # the mall's models the rows test on the office floor
+        d = generate(case, 40, seed=3)
+        result = tr.fit(d.trajectories, [int(r["label"]) for r in d.labels], TINY,
+                        tr.TrainConfig(epochs=1, threads=1))
+        tr.save_checkpoint(tmp_path / f"{case}.pt", result)
+    rows = {}
+    for workers in (1, 2):
+        q = dataclasses.replace(params, parallel=ParallelParams(workers=workers))
+        out = cross_environment(q, tmp_path, progress=False)
+        rows[workers] = {c: {k: v for k, v in r.items() if k != "train_seconds_here"}
+                         for c, r in out["cases"].items()}
+    assert list(rows[1]) == cases and rows[2] == rows[1]
+    d = generate("mutual_exclusion", params.beyond.cross_n, params.seed, "office_floor",
+                 params.generator)
+    y = [int(r["label"]) for r in d.labels]
+    alone = tr.fit(d.trajectories, y, TINY, params.train,
+                   data_split=tr.split(d.trajectories, y, params.train.seed,
+                                       params.train.val_fraction, params.train.test_fraction))
+    assert rows[1]["mutual_exclusion"]["trained_here"] == pipeline._rounded(
+        tr.evaluate(alone, d.trajectories, y))

@@ -28,6 +28,7 @@ from ..data.cases import Case
 from ..detect.localise import monitor_blame
 from ..detect.oracle import log_duration
 from .config import Params
+from .parallel import FitTask, fit_many
 from .pipeline import _rounded, _start_labels
 
 __all__ = ["HELD_OUT", "conditioned", "cross_environment", "localisation", "pooled", "robot_timing",
@@ -113,12 +114,14 @@ def cross_environment(params: Params, models_dir: str | Path,
                       progress: bool = True) -> dict[str, Any]:
     """Each case generated on ``beyond.other_environment`` (``beyond.cross_n`` runs; nominal
     durations with noise: no VMAS table there); the mall's per-case model tested on its test
-    split, and a model trained there (same split)."""
+    split, and a model trained there (same split). The seven fits run
+    ``params.parallel.workers`` at a time (:func:`parallel.fit_many`: the same rows with any
+    number of workers but for ``train_seconds_here``)."""
     from ..data.generate import generate
     from ..detect import train
 
-    rows = {}
     env_name = params.beyond.other_environment
+    cases, tasks = {}, []
     for case in params.cases.names:
         d = generate(case, params.beyond.cross_n, params.seed, env_name, params.generator)
         y = [int(r["label"]) for r in d.labels]
@@ -129,12 +132,15 @@ def cross_environment(params: Params, models_dir: str | Path,
         with warnings.catch_warnings(record=True) as caught:  # ids the mall never showed it
             warnings.simplefilter("always")
             p = train.predict(model, test, vocab)
-        unknown = [str(w.message) for w in caught]
-        there = train.fit(d.trajectories, y, params.model, params.train, data_split=s,
-                          progress=progress and f"{env_name} {case}")
-        rows[case] = {"mall_model": _rounded(train.metrics([y[i] for i in s.test], p, threshold)),
-                      "mall_model_warnings": unknown,
-                      "trained_here": _rounded(train.evaluate(there, d.trajectories, y)),
+        cases[case] = (d.trajectories, y, {
+            "mall_model": _rounded(train.metrics([y[i] for i in s.test], p, threshold)),
+            "mall_model_warnings": [str(w.message) for w in caught]})
+        tasks.append(FitTask(d.trajectories, y, params.model, params.train, f"{env_name} {case}",
+                             s))
+    fitted = fit_many(tasks, params.parallel.workers, progress)
+    rows = {}
+    for (case, (trajs, y, row)), there in zip(cases.items(), fitted, strict=True):
+        rows[case] = {**row, "trained_here": _rounded(train.evaluate(there, trajs, y)),
                       "epochs_here": len(there.history),
                       "train_seconds_here": round(there.seconds, 1)}
     return {"environment": env_name, "cases": rows}

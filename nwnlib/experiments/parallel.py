@@ -25,6 +25,7 @@ __all__ = ["FitTask", "fit_many"]
 @dataclass(frozen=True)
 class FitTask:
     """One fit: its runs, labels, detector configuration (``detectors.fit``'s) and training;
+    ``split`` fixes its split (else ``train.split`` of the training seed and fractions);
     ``label`` names it in the progress lines."""
 
     trajectories: Sequence[Trajectory]
@@ -32,12 +33,13 @@ class FitTask:
     config: Any
     train: TrainConfig
     label: str = "fit"
+    split: Any = None
 
 
 def _fit(task: FitTask, progress: bool):
     from ..detect import detectors
 
-    return detectors.fit(task.trajectories, task.y, task.config, task.train,
+    return detectors.fit(task.trajectories, task.y, task.config, task.train, task.split,
                          progress=progress and task.label)
 
 

@@ -9,9 +9,9 @@ and the notebooks' (papermill ``--log-output``: cells, and every fit's epochs fr
 socket, printed once per notebook, is left out).
 
 The expected seconds of a stage are what it took on this machine the last time it finished at
-the same ``scale`` (``build/stage_seconds.json``, written as stages end), else an estimate from the committed
-metrics it writes (the fit and search seconds recorded in ``figures/metrics``, on the machine
-that last ran it, plus :data:`STAGE_OVERHEAD`). The time left is the remaining stages' expected
+the same ``scale`` (``build/stage_seconds.json``, written as stages end), else an estimate from
+the committed metrics it writes (the fit and search seconds recorded in ``figures/metrics``, on
+the machine that last ran it, plus :data:`STAGE_OVERHEAD`). The time left is the remaining stages' expected
 seconds, rescaled by how the stages done so far compared with theirs.
 """
 
@@ -199,7 +199,7 @@ def run(args: Sequence[str] = (), root: str | Path = ".", out: TextIO | None = N
     env = {**os.environ, "PYTHONUNBUFFERED": "1", "DVC_NO_ANALYTICS": "1"}
     if command is None and not args:
         stages, metrics_of = plan(root), _metrics_of(root)
-    else:   # a stage named or DVC's options: DVC decides, the lines say "[k/?]"
+    else:   # a stage named or DVC's options: DVC decides, the stage lines say "[?]"
         stages, metrics_of = [], {}
     dvc = list(command) if command is not None else [_dvc(), "repro", *args]
     times_path, scale = root / TIMES_FILE, _scale(root)
