@@ -217,13 +217,14 @@ def bench_peak(threads: int, probe: int, repeat: int, rows_model: int) -> float:
 class Setup:
     """What ``fit`` builds before its epoch loop, the same way (seeded)."""
 
-    def __init__(self, trajectories, y, tc: TrainConfig, config: str = "paper") -> None:
+    def __init__(self, trajectories, y, tc: TrainConfig, config: str | ModelConfig = "paper") -> None:
+        cfg = CONFIGS[config] if isinstance(config, str) else config
         self.trajectories, self.y, self.tc = trajectories, y, tc
         self.split = train.split(trajectories, y, tc.seed, tc.val_fraction, tc.test_fraction)
         t0 = time.perf_counter()
         train._deterministic(tc.seed, tc.threads)
         self.vocab = Vocabulary.fit([trajectories[i] for i in self.split.train])
-        self.model = Detector(CONFIGS[config], self.vocab)
+        self.model = Detector(cfg, self.vocab)
         self.opt = torch.optim.Adam(self.model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
         self.loss_fn = nn.BCEWithLogitsLoss()
         self.y_t = torch.tensor([float(v) for v in y])
@@ -231,7 +232,7 @@ class Setup:
         self.rng = random.Random(tc.seed)
         t1 = time.perf_counter()
         groups = train._batches(self.split.train, self.lengths, tc.batch_size, self.rng)
-        heads = CONFIGS[config].heads
+        heads = cfg.heads
         self.batches = train._encoded(trajectories, groups, self.vocab, self.lengths, heads)
         self.val_batches = [mb for _, parts in train._encoded(
             trajectories, train._batches(self.split.val, self.lengths, 256, random.Random(0)),
@@ -424,31 +425,21 @@ def bench_heads(cache: dict, case: str, threads: int, peak: float) -> None:
     print()
     meter = Meter()
     trajs, y, _ = dataset(case, cache)
-    tc = TrainConfig(threads=threads)
-    s = train.split(trajs, y, tc.seed, tc.val_fraction, tc.test_fraction)
-    lengths = [sum(len(st) for st in t) for t in trajs]
-    vocab = Vocabulary.fit([trajs[i] for i in s.train])
-    y_t = torch.tensor([float(v) for v in y])
     rows, base = [], None
     for heads, attn_dropout in ((4, True), (16, True), (32, True), (64, True), (128, True),
                                 (4, False), (128, False)):
-        cfg = ModelConfig(heads=heads)
-        train._deterministic(tc.seed, threads)
-        model = Detector(cfg, vocab)
+        st = Setup(trajs, y, TrainConfig(threads=threads), ModelConfig(heads=heads))
         if not attn_dropout:
-            for layer in model.encoder.layers:
+            for layer in st.model.encoder.layers:
                 layer.self_attn.dropout = 0.0
-        opt = torch.optim.Adam(model.parameters(), lr=tc.lr)
-        batches = train._encoded(trajs, train._batches(s.train, lengths, tc.batch_size,
-                                                       random.Random(tc.seed)), vocab, lengths, heads)
-        shapes = [batch_shape(b) for _, parts in batches for _, b in parts]
-        scores = sum(bsz * heads * length * length for bsz, length, _ in shapes) * cfg.layers
-        f_real = flops(cfg, model.width, shapes, training=True)[0]
+        shapes = [batch_shape(b) for _, parts in st.batches for _, b in parts]
+        scores = sum(bsz * heads * length * length for bsz, length, _ in shapes) * st.model.config.layers
+        f_real = flops(st.model.config, st.model.width, shapes, training=True)[0]
         t0 = time.perf_counter()
-        train._epoch(model, opt, nn.BCEWithLogitsLoss(), y_t, batches, random.Random(tc.seed))
+        st.epoch()
         t = time.perf_counter() - t0
         base = base or t
-        rows.append([str(heads), str(cfg.d_model // heads), "on" if attn_dropout else "off",
+        rows.append([str(heads), str(st.model.config.d_model // heads), "on" if attn_dropout else "off",
                      f"{scores / 1e6:,.0f}", f"{t:.1f}", f"{t / base:.2f}",
                      f"{100 * f_real / peak / 1e9 / t:.0f} %"])
     table(["heads", "dims per head", "attention dropout", "attention scores per epoch (M)",

@@ -308,7 +308,7 @@ def _cmd_mine(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from .detect.detector_params import TrainConfig
+    from .detect.detector_params import DEVICES, TrainConfig
 
     parser = argparse.ArgumentParser(
         prog="nwn",
@@ -393,7 +393,7 @@ def build_parser() -> argparse.ArgumentParser:
                    "of the team's state and timing, a GRU), or a YAML file of ModelConfig keys")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--epochs", type=int, help=f"maximum epochs ({TrainConfig().epochs})")
-    p.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto",
+    p.add_argument("--device", choices=DEVICES, default="auto",
                    help="where to train: auto (CUDA when torch sees one, else the CPU), cpu, cuda")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--out", required=True, help="checkpoint file to write")

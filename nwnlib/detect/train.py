@@ -35,7 +35,7 @@ from torch import nn
 from ..data import trajlog
 from ..data.trajlog import Trajectory
 from . import progress as progress_
-from .detector_params import CONFIGS, ModelConfig, TrainConfig
+from .detector_params import CONFIGS, DEVICES, ModelConfig, TrainConfig
 from .encoding import Batch, Vocabulary, encode
 from .model import Detector
 
@@ -249,7 +249,7 @@ def resolve_device(name: str) -> torch.device:
         # deterministic cuBLAS needs a fixed workspace, set before its first call
         os.environ.setdefault("CUBLAS_WORKSPACE_CONFIG", ":4096:8")
         return torch.device("cuda")
-    raise ValueError(f"train.device must be auto, cpu or cuda, got {name!r}")
+    raise ValueError(f"train.device must be one of {', '.join(DEVICES)}, got {name!r}")
 
 
 CPU_FIELDS = frozenset({"lengths"})   # pack_padded_sequence reads its lengths on the CPU

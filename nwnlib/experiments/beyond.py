@@ -121,7 +121,7 @@ def cross_environment(params: Params, models_dir: str | Path,
     from ..detect import train
 
     env_name = params.beyond.other_environment
-    cases, tasks = {}, []
+    mall, tasks = {}, []   # per case: the mall model's row; the fit on the other map
     for case in params.cases.names:
         d = generate(case, params.beyond.cross_n, params.seed, env_name, params.generator)
         y = [int(r["label"]) for r in d.labels]
@@ -132,15 +132,15 @@ def cross_environment(params: Params, models_dir: str | Path,
         with warnings.catch_warnings(record=True) as caught:  # ids the mall never showed it
             warnings.simplefilter("always")
             p = train.predict(model, test, vocab)
-        cases[case] = (d.trajectories, y, {
-            "mall_model": _rounded(train.metrics([y[i] for i in s.test], p, threshold)),
-            "mall_model_warnings": [str(w.message) for w in caught]})
+        mall[case] = {"mall_model": _rounded(train.metrics([y[i] for i in s.test], p, threshold)),
+                      "mall_model_warnings": [str(w.message) for w in caught]}
         tasks.append(FitTask(d.trajectories, y, params.model, params.train, f"{env_name} {case}",
                              s))
     fitted = fit_many(tasks, params.parallel.workers, progress)
     rows = {}
-    for (case, (trajs, y, row)), there in zip(cases.items(), fitted, strict=True):
-        rows[case] = {**row, "trained_here": _rounded(train.evaluate(there, trajs, y)),
+    for (case, row), task, there in zip(mall.items(), tasks, fitted, strict=True):
+        rows[case] = {**row, "trained_here": _rounded(train.evaluate(there, task.trajectories,
+                                                                     task.y)),
                       "epochs_here": len(there.history),
                       "train_seconds_here": round(there.seconds, 1)}
     return {"environment": env_name, "cases": rows}

@@ -52,6 +52,11 @@ def plan(root: str | Path = ".") -> list[str]:
     ``dvc repro --dry`` cannot tell on a fresh clone: it stops at the first dependency an
     earlier stage has yet to write.
     """
+    return _survey(root)[0]
+
+
+def _survey(root: str | Path) -> tuple[list[str], dict[str, list[str]]]:
+    """:func:`plan`'s stages and every stage's metrics files, from one look at the repository."""
     from dvc.dvcfile import PROJECT_FILE
     from dvc.repo import Repo
     from dvc.repo.reproduce import collect_stages, get_active_graph, plan_repro
@@ -63,7 +68,8 @@ def plan(root: str | Path = ".") -> list[str]:
         for stage in plan_repro(graph, collect_stages(repo, [PROJECT_FILE])):   # upstream first
             if any(d in planned for d in graph.successors(stage)) or stage.changed():
                 planned.append(stage)
-        return [stage.name for stage in planned]   # as DVC prints them: train@forbidden_zone
+        metrics = {st.name: [o.def_path for o in st.outs if o.metric] for st in repo.index.stages}
+        return [st.name for st in planned], metrics   # names as DVC prints them: train@case
 
 
 def recorded_seconds(metrics: Any) -> float:
@@ -167,13 +173,6 @@ def _dvc() -> str:
     return str(here) if here.exists() else "dvc"
 
 
-def _metrics_of(root: Path) -> dict[str, list[str]]:
-    from dvc.repo import Repo
-
-    with contextlib.chdir(root), Repo(".") as repo:
-        return {s.name: [o.def_path for o in s.outs if o.metric] for s in repo.index.stages}
-
-
 def _read_times(path: Path) -> dict[str, dict[str, float]]:
     """``{scale: {stage: seconds}}`` from :data:`TIMES_FILE` (empty when absent or unreadable:
     it is only an estimate)."""
@@ -197,16 +196,15 @@ def run(args: Sequence[str] = (), root: str | Path = ".", out: TextIO | None = N
     ``command`` replaces ``dvc repro`` (tests)."""
     root, out = Path(root), out or sys.stdout
     env = {**os.environ, "PYTHONUNBUFFERED": "1", "DVC_NO_ANALYTICS": "1"}
-    if command is None and not args:
-        stages, metrics_of = plan(root), _metrics_of(root)
-    else:   # a stage named or DVC's options: DVC decides, the stage lines say "[?]"
-        stages, metrics_of = [], {}
+    planned = command is None and not args
+    # else a stage named or DVC's options: DVC decides, the stage lines say "[?]"
+    stages, metrics_of = _survey(root) if planned else ([], {})
     dvc = list(command) if command is not None else [_dvc(), "repro", *args]
     times_path, scale = root / TIMES_FILE, _scale(root)
     times = _read_times(times_path)
     measured = times.setdefault(scale, {})
     progress = Progress(stages, expected_seconds(stages, metrics_of, measured, root))
-    out.write(progress.header(planned=command is None and not args))
+    out.write(progress.header(planned))
     out.flush()
     proc = subprocess.Popen(dvc, cwd=root, env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True, bufsize=1)
