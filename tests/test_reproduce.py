@@ -135,3 +135,17 @@ def test_a_fit_prints_one_line_per_epoch_and_a_last_line(capsys):
 def test_durations_read_as_a_person_would():
     assert [progress.duration(s) for s in (0.4, 89, 90, 3599, 3600, 7260)] == [
         "0 s", "89 s", "1.5 min", "60.0 min", "1 h 00 min", "2 h 01 min"]
+
+
+def test_reproduce_outside_a_pipeline_or_with_a_broken_dvc_yaml_names_the_file(tmp_path, capsys):
+    from nwnlib.cli import main
+
+    assert main(["reproduce", "--root", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert f"{tmp_path / 'dvc.yaml'}: no pipeline there" in err
+    (tmp_path / "dvc.yaml").write_text("stages:\n  a: {cmd: true, deps: [x\n")
+    subprocess.run(["git", "init", "-q"], cwd=tmp_path, check=True)
+    _dvc(tmp_path, "init", "-q")
+    assert main(["reproduce", "--root", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert f"{tmp_path / 'dvc.yaml'}: unable to read" in err and "line 2" in err, err

@@ -56,7 +56,22 @@ def plan(root: str | Path = ".") -> list[str]:
 
 
 def _survey(root: str | Path) -> tuple[list[str], dict[str, list[str]]]:
-    """:func:`plan`'s stages and every stage's metrics files, from one look at the repository."""
+    """:func:`plan`'s stages and every stage's metrics files, from one look at the repository.
+    No ``dvc.yaml`` in ``root``, or one DVC cannot read: an error naming it (and the line)."""
+    from dvc.dvcfile import PROJECT_FILE
+    from dvc.exceptions import DvcException
+
+    if not (Path(root) / PROJECT_FILE).is_file():
+        raise FileNotFoundError(f"{Path(root) / PROJECT_FILE}: no pipeline there (run nwn "
+                                "reproduce in the repository, or give --root)")
+    try:
+        return _survey_dvc(root)
+    except DvcException as exc:   # DVC names the file; its cause holds the line
+        cause = f": {exc.__cause__}" if exc.__cause__ else ""
+        raise RuntimeError(f"{Path(root) / PROJECT_FILE}: {exc}{cause}") from exc
+
+
+def _survey_dvc(root: str | Path) -> tuple[list[str], dict[str, list[str]]]:
     from dvc.dvcfile import PROJECT_FILE
     from dvc.repo import Repo
     from dvc.repo.reproduce import collect_stages, get_active_graph, plan_repro
