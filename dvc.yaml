@@ -19,6 +19,7 @@ stages:
       - nwnlib/core/nwn.py
       - nwnlib/core/guidance.py
       - nwnlib/data/cases.py
+      - nwnlib/experiments/runtime.py
     params:
       - scale
       - seed
@@ -51,6 +52,7 @@ stages:
       - nwnlib/environments/shopping_mall.yaml
       - nwnlib/experiments/pipeline.py
       - nwnlib/experiments/plots.py
+      - nwnlib/experiments/runtime.py
     params:
       - scale
       - seed
@@ -94,6 +96,7 @@ stages:
         - nwnlib/data/trajlog.py
         - nwnlib/data/durations.py
         - nwnlib/experiments/pipeline.py
+        - nwnlib/experiments/runtime.py
       params:
         - scale
         - seed
@@ -131,6 +134,7 @@ stages:
         - nwnlib/experiments/pipeline.py
         - nwnlib/experiments/report.py
         - nwnlib/experiments/plots.py
+        - nwnlib/experiments/runtime.py
       params:
         - scale
         - seed
@@ -170,6 +174,7 @@ stages:
         - nwnlib/detect/train.py
         - nwnlib/detect/detector_params.py
         - nwnlib/experiments/pipeline.py
+        - nwnlib/experiments/runtime.py
       params:
         - scale
         - seed
@@ -204,6 +209,7 @@ stages:
         - nwnlib/detect/train.py
         - nwnlib/detect/detector_params.py
         - nwnlib/experiments/pipeline.py
+        - nwnlib/experiments/runtime.py
       params:
         - scale
         - seed
@@ -240,6 +246,7 @@ stages:
       - nwnlib/experiments/pipeline.py
       - nwnlib/experiments/parallel.py
       - nwnlib/experiments/report.py
+      - nwnlib/experiments/runtime.py
     params:
       - scale
       - seed
@@ -248,6 +255,7 @@ stages:
       - published
       - smoke.epochs
       - smoke.threads
+      - parallel.threads
       - smoke.published_limit
     outs:
       - build/notebooks/06_compare_published_data.ipynb
@@ -311,6 +319,7 @@ stages:
       - nwnlib/experiments/pipeline.py
       - nwnlib/experiments/parallel.py
       - nwnlib/experiments/plots.py
+      - nwnlib/experiments/runtime.py
     params:
       - scale
       - seed
@@ -323,6 +332,7 @@ stages:
       - smoke.n
       - smoke.epochs
       - smoke.threads
+      - parallel.threads
     outs:
       - build/notebooks/07_go_beyond.ipynb
       - figures/localisation.md:
@@ -389,6 +399,7 @@ stages:
       - figures/metrics/ablation_increased_heads.json
       - figures/metrics/ablation_layers_1.json
       - figures/metrics/ablation_layers_2.json
+      - nwnlib/experiments/runtime.py
     params:
       - cases.names
       - model.layers
@@ -435,6 +446,7 @@ stages:
         - nwnlib/experiments/pipeline.py
         - nwnlib/experiments/report.py
         - nwnlib/experiments/plots.py
+        - nwnlib/experiments/runtime.py
       params:
         - scale
         - seed
@@ -478,6 +490,7 @@ stages:
       - nwnlib/experiments/pipeline.py
       - nwnlib/experiments/parallel.py
       - nwnlib/experiments/report.py
+      - nwnlib/experiments/runtime.py
     params:
       - scale
       - seed
@@ -486,6 +499,7 @@ stages:
       - published
       - smoke.epochs
       - smoke.threads
+      - parallel.threads
       - smoke.published_limit
     outs:
       - build/notebooks/06_compare_published_data_team.ipynb
@@ -520,6 +534,7 @@ stages:
         - nwnlib/detect/train.py
         - nwnlib/experiments/mining.py
         - nwnlib/experiments/config.py
+        - nwnlib/experiments/runtime.py
       params:
         - scale
         - seed
@@ -555,6 +570,7 @@ stages:
       - nwnlib/experiments/mining.py
       - nwnlib/experiments/pipeline.py
       - nwnlib/experiments/report.py
+      - nwnlib/experiments/runtime.py
     params:
       - scale
       - published

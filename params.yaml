@@ -115,9 +115,11 @@ mine:                  # notebooks 09-11: the mission learned from labelled runs
   noise_max_error: 0.08
   published_max_error: 0.1   # README labels of the authors' files
   published_max_conj: 4      # Dataset3: F(y8 & y7 & y9 & y10)
-parallel:              # nwnlib.experiments.parallel: independent fits side by side (published, beyond)
-  workers: 1           # fits at a time; keep workers x train.threads <= cores. The tables are the
-                       # same bytes for any value (each fit keeps its seed and threads)
+parallel:              # nwnlib.experiments.parallel: independent fits side by side (published,
+                       # published_team, beyond's office-floor fits)
+  workers: 2           # fits at a time; keep workers x threads <= cores. The tables are the same
+                       # bytes for any value (each fit keeps its seed and threads)
+  threads: 1           # threads per fit there (in place of train.threads; it rounds the matmuls)
 smoke:                 # what `scale: smoke` shrinks: the whole graph in a few minutes
   n: 40
   epochs: 1

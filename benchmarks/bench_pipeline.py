@@ -3,22 +3,26 @@
 Where do the hours of ``dvc repro`` go, and could any implementation of the configured work meet
 the 30-minute goal on 2 cores? For every model the full-scale pipeline trains (``train@<case>``,
 ``ablation@<config>``, ``layers@1``, ``published``'s eleven, ``beyond``'s conditioned model and
-its seven office-floor models) this script rebuilds the training and validation batches exactly
-as the stage did (same dataset, ``train.split``, seeded ``train._batches`` length buckets,
-``train.micro_batches``), counts their FLOPs with ``bench_train.FLOP_FORMULA`` times the epochs
-the stage ran (read from the committed ``figures/metrics/*.json``; each epoch is a training pass,
-3 x forward, and a validation pass, plus the final validation pass of the best model), and
-divides by the fp32 matmul peak measured in the same run. Against it: the fit's measured
-seconds from the same metrics files (``train_seconds``; ``train_seconds_here`` for the office
-floor). Also printed: the attention scores per epoch (B x heads x L^2 summed), the elementwise
-work of softmax, masking and attention dropout that the FLOP formula leaves out (it explains
-the 128-head ablation).
+its seven office-floor models; the team detector's ``team@<case>`` and ``published_team``'s
+eleven) this script rebuilds the training and validation batches exactly as the stage did (same
+dataset, ``train.split``, seeded ``train._batches`` length buckets, ``train.micro_batches``; the
+team detector's ``team.fit`` buckets by steps per run and cuts no micro-batches), counts their
+FLOPs with ``bench_train.FLOP_FORMULA`` (the team detector's with :data:`TEAM_FLOP_FORMULA`, a
+GRU over step tokens) times the epochs the stage ran (read from the committed
+``figures/metrics/*.json``; each epoch is a training pass, 3 x forward, and a validation pass,
+plus the final validation pass of the best model), and divides by the fp32 matmul peak measured
+in the same run. Against it: the fit's measured seconds from the same metrics files
+(``train_seconds``; ``train_seconds_here`` for the office floor). Also printed: the attention
+scores per epoch (B x heads x L^2 summed), the elementwise work of softmax, masking and
+attention dropout that the FLOP formula leaves out (it explains the 128-head ablation; the team
+detector has none: 0); the team detector's tokens are its steps (one state token per step).
 
 Exact when the pipeline's ``build/datasets`` exist (after ``dvc repro``); otherwise the datasets
 are regenerated here without the VMAS tables (same generator and seed, nominal durations: the
 runs and so the shapes differ slightly, and the output says so). The published files come from
-``published.data`` and are skipped, with a line saying so, when absent. Inference passes
-(test splits, held-out missions) are not counted: under 2 % of the FLOPs.
+``published.data``; ``published``'s and ``published_team``'s fits are skipped, with a line
+saying so, when they are absent. Inference passes (test splits, held-out missions) are not
+counted: under 2 % of the FLOPs.
 
     python benchmarks/bench_pipeline.py [--threads 2] [--peak-repeat 5] [--metrics figures/metrics]
 """
@@ -39,10 +43,22 @@ from bench_train import FLOP_FORMULA, bench_peak, flops
 
 from nwnlib import conditioned, pipeline, train, trajlog
 from nwnlib.data.generate import generate
-from nwnlib.detect.detector_params import ModelConfig, ablated
+from nwnlib.detect.detector_params import ModelConfig, TeamConfig, ablated
 from nwnlib.detect.encoding import Vocabulary
 from nwnlib.detect.model import token_width
+from nwnlib.detect.state import StateVocabulary, feature_width
 from nwnlib.experiments.beyond import pooled
+
+TEAM_FLOP_FORMULA = (
+    "team detector, forward FLOPs of a batch (B runs, padded steps S, T real steps; w the step "
+    "token width, d = d_model, h = head_hidden) = 2 * [T * (w*d + layers * 3*(d*d + d*d))  +  "
+    "B*(2d*h + h)]: the projection w->d of every step token, per GRU layer 3 gates (reset, "
+    "update, new) of an input matmul d->d and a hidden matmul d->d per real step (the GRU runs "
+    "packed: padding never enters it), the head 2d->h->1 per run (last state and max over "
+    "steps); training = 3 x forward (torch's backward skips the hidden-matmul input gradient of "
+    "the zero initial state: 2*B*3d*d per layer less). Embedding lookups, cummax, the GRU's "
+    "gate nonlinearities, GELU, dropout, Adam are not counted. 'padded' counts the projection "
+    "over B*S steps, as the model executes it.")
 
 
 def fit_shapes(cfg: ModelConfig, tc, lengths, split) -> tuple[list, list]:
@@ -65,6 +81,53 @@ def fit_cost(cfg: ModelConfig, tc, trajectories, lengths, split, epochs: int) ->
     scores = sum(b * cfg.heads * L * L for b, L, _ in tr) * cfg.layers
     return {"flops": epochs * (f_tr + f_va) + f_va, "tokens": sum(t for *_, t in tr),
             "scores": scores, "epochs": epochs}
+
+
+def team_width(cfg: TeamConfig, vocab: StateVocabulary) -> int:
+    """The step token width of ``team.TeamDetector(cfg, vocab)``: a place embedding per robot,
+    the numeric features, and the labels observed so far when ``cfg.seen``."""
+    return (vocab.n_robots * cfg.place_dim + feature_width(vocab)
+            + (len(vocab.labels) if cfg.seen else 0))
+
+
+def team_flops(cfg: TeamConfig, width: int, shapes, training: bool) -> tuple[float, float]:
+    """(real-step, padded) FLOPs of the team detector on ``shapes`` (B, S, T) by
+    :data:`TEAM_FLOP_FORMULA`."""
+    d, hh = cfg.d_model, cfg.head_hidden
+    gru = cfg.layers * 3 * (d * d + d * d)   # every layer's input is d wide (the projection's)
+    real = padded = 0.0
+    for bsz, length, steps in shapes:
+        head = bsz * (2 * d * hh + hh)
+        real += 2 * (steps * (width * d + gru) + head)
+        padded += 2 * (bsz * length * width * d + steps * gru + head)
+    k = 3 if training else 1
+    return k * real, k * padded
+
+
+def team_fit_shapes(tc, trajectories, split) -> tuple[list, list]:
+    """The ``(B, S, T)`` of every training and validation batch of ``team.fit``: the seeded
+    ``train._batches`` buckets by steps per run, each one batch (``team._batches``: no
+    micro-batches), S the most steps of a run in it, T its steps."""
+    steps = [len(t) for t in trajectories]
+
+    def shapes(groups):
+        return [(len(g), max(steps[i] for i in g), sum(steps[i] for i in g)) for g in groups]
+
+    return (shapes(train._batches(split.train, steps, tc.batch_size, random.Random(tc.seed))),
+            shapes(train._batches(split.val, steps, tc.batch_size, random.Random(0))))
+
+
+def team_fit_cost(cfg: TeamConfig, tc, trajectories, y, split, epochs: int) -> dict[str, float]:
+    """:func:`fit_cost` of a team detector fit (``team.fit``): the token width from the state
+    vocabulary of the training split, ``tokens`` the training steps per epoch, no attention
+    scores."""
+    vocab = StateVocabulary.fit([trajectories[i] for i in split.train],
+                                [int(y[i]) == 0 for i in split.train])
+    w = team_width(cfg, vocab)
+    tr, va = team_fit_shapes(tc, trajectories, split)
+    f_tr, f_va = team_flops(cfg, w, tr, training=True)[0], team_flops(cfg, w, va, training=False)[0]
+    return {"flops": epochs * (f_tr + f_va) + f_va, "tokens": sum(t for *_, t in tr),
+            "scores": 0, "epochs": epochs}
 
 
 def datasets(params, root: Path) -> tuple[dict[str, object], str]:
@@ -115,6 +178,8 @@ def read_metrics(directory: Path, params) -> dict[str, dict]:
     need |= {f"ablation_{n}.json": ("epochs", "train_seconds") for n, _ in ablation_runs(params)}
     need |= {"published.json": ("available", "rows"), "beyond.json": ("conditioned",
                                                                       "cross_environment")}
+    need |= {f"train_team_{c}.json": ("epochs", "train_seconds") for c in params.cases.names}
+    need |= {"published_team.json": ("available", "rows")}
     out = {}
     for name, keys in need.items():
         path = directory / name
@@ -151,6 +216,8 @@ def main(argv=None) -> int:
     peak = bench_peak(a.threads, 0, a.peak_repeat, 64 * 40) * 1e9
     print(FLOP_FORMULA)
     print()
+    print(TEAM_FLOP_FORMULA)
+    print()
     data, how = datasets(params, root)
     tc, base = params.train, params.model
     rows = []   # (stage, run, cost, measured seconds or None)
@@ -171,20 +238,25 @@ def main(argv=None) -> int:
         stage = "layers" if name.startswith("layers") else "ablation"
         rows.append((stage, name, fit_cost(cfg, tc, d.trajectories, lens, s, ma["epochs"]),
                      ma["train_seconds"]))
-    pub, beyond = m["published.json"], m["beyond.json"]
     files = pipeline.published_files(params, root)
-    if files is None or not pub.get("available"):
-        print(f"published: {params.published.data} absent: its fits are not counted")
-    else:
+
+    def published_rows(stage, cost):
+        """The rows of ``stage``'s fits (one per ``fit_of``), ``cost(trajs, y, split, epochs)``."""
+        pub = m[f"{stage}.json"]
+        if files is None or not pub.get("available"):
+            print(f"{stage}: {params.published.data} absent: its fits are not counted")
+            return
         for r in pub["rows"]:
             if r.get("fit_of", r["labels"]) != r["labels"]:
                 continue  # the row reports another row's fit (the same labels)
             k = r["dataset"][len("Dataset"):-len("_noisy")]
             trajs, segs = files[r["dataset"]]
             y = pipeline.published_labels(k, trajs, segs, r["labels"] == "replay")
-            rows.append(("published", f"{r['dataset']} {r['labels']}", fit_cost(
-                base, tc, trajs, lengths_of(trajs), split_of(trajs, y), r["epochs"]),
-                r["train_seconds"]))
+            rows.append((stage, f"{r['dataset']} {r['labels']}",
+                         cost(trajs, y, split_of(trajs, y), r["epochs"]), r["train_seconds"]))
+
+    published_rows("published", lambda t, y, s, e: fit_cost(base, tc, t, lengths_of(t), s, e))
+    beyond = m["beyond.json"]
     trajs, _, missions, split, _ = pooled(
         {c: (d.trajectories, labels(d), mission_of(d, c)) for c, d in data.items()}, tc)
     c = beyond["conditioned"]
@@ -198,6 +270,14 @@ def main(argv=None) -> int:
         rows.append(("beyond", f"{params.beyond.other_environment} {case}", fit_cost(
             base, tc, do.trajectories, lengths_of(do.trajectories), split_of(do.trajectories, yo),
             r["epochs_here"]), r.get("train_seconds_here")))
+    team_cfg = params.team   # team.fit: params.train with the team's epochs and patience
+    for case in params.cases.names:
+        d, mt = data[case], m[f"train_team_{case}.json"]
+        y = labels(d)
+        rows.append(("team", case, team_fit_cost(team_cfg, tc, d.trajectories, y,
+                                                 split_of(d.trajectories, y), mt["epochs"]),
+                     mt["train_seconds"]))
+    published_rows("published_team", lambda t, y, s, e: team_fit_cost(team_cfg, tc, t, y, s, e))
 
     print(f"## every fit of the full pipeline: datasets {how}; peak {peak / 1e9:.1f} GFLOP/s")
     print()
@@ -214,8 +294,8 @@ def main(argv=None) -> int:
                     f"{cost['scores'] / 1e6:,.0f}", f"{cost['flops'] / 1e12:.2f}", f"{floor:.0f}",
                     "-" if sec is None else f"{sec:.0f}",
                     "-" if sec is None else f"{100 * floor / sec:.0f} %"])
-    table(["fit", "epochs", "training tokens / epoch", "attention scores / epoch (M)", "TFLOP",
-           "floor s", "measured s", "floor / measured"], out)
+    table(["fit", "epochs", "training tokens (team: steps) / epoch", "attention scores / epoch (M)",
+           "TFLOP", "floor s", "measured s", "floor / measured"], out)
     total = [0.0, 0.0, 0.0, 0]
     srows = []
     for stage, (floor, sec, floor_timed, n) in stages.items():

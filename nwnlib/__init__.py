@@ -41,7 +41,7 @@ MODULES: dict[str, str] = {
     "progress": "detect",
     "config": "experiments", "pipeline": "experiments", "beyond": "experiments",
     "report": "experiments", "plots": "experiments", "mining": "experiments",
-    "parallel": "experiments", "reproduce": "experiments",
+    "parallel": "experiments", "reproduce": "experiments", "runtime": "experiments",
 }
 
 __all__ = ["MODULES", "__version__", *MODULES]

@@ -1,6 +1,7 @@
 """The FLOP accounting of ``benchmarks/``: ``bench_train.flops`` (the FLOP formula every floor
-uses) against torch's own counter, ``bench_pipeline``'s rebuilt batches against the batches
-``train.fit`` builds, and ``bench_patience``'s replay of early stopping against real fits."""
+uses) and ``bench_pipeline.team_flops`` (the team detector's) against torch's own counter,
+``bench_pipeline``'s rebuilt batches against the batches ``train.fit`` and ``team.fit`` build,
+and ``bench_patience``'s replay of early stopping against real fits."""
 
 from __future__ import annotations
 
@@ -11,11 +12,12 @@ from pathlib import Path
 import pytest
 from torch.utils.flop_counter import FlopCounterMode
 
-from nwnlib import train
+from nwnlib import team, train
 from nwnlib.data.generate import generate
-from nwnlib.detect.detector_params import ModelConfig, TrainConfig, ablated
+from nwnlib.detect.detector_params import ModelConfig, TeamConfig, TrainConfig, ablated
 from nwnlib.detect.encoding import Vocabulary, encode
 from nwnlib.detect.model import Detector, token_width
+from nwnlib.detect.state import StateVocabulary, encode_states
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 import bench_patience  # noqa: E402
@@ -89,6 +91,76 @@ def test_fit_cost_counts_epochs_and_the_final_validation(runs):
     assert one["tokens"] == sum(lengths[i] for i in s.train)
 
 
+@pytest.mark.parametrize(("layers", "seen"), [(1, True), (2, True), (1, False)])
+def test_team_flop_formula_is_what_torch_counts(runs, layers, seen):
+    """The team detector's padded count equals torch's FlopCounterMode on a training-mode
+    forward, and its training count (3 x forward) forward + backward less the hidden-matmul
+    input gradient of the zero initial state (``2 * B * 3d * d`` per layer: torch skips it).
+    FlopCounterMode does see the GRU's matmuls: on the CPU the packed ``nn.GRU`` runs as one
+    ``addmm`` per gate group (input and hidden) per step over the runs still going, so the count
+    is of real steps only, as the formula's."""
+    trajs, y = runs
+    cfg = TeamConfig(d_model=16, layers=layers, place_dim=4, head_hidden=8, seen=seen)
+    vocab = StateVocabulary.fit(trajs, [v == 0 for v in y])
+    model = team.TeamDetector(cfg, vocab).train()
+    assert bench_pipeline.team_width(cfg, vocab) == model.width
+    b = encode_states(trajs[:8], vocab)
+    shape = (len(b.lengths), int(b.mask.shape[1]), int(b.mask.sum()))
+    with FlopCounterMode(display=False) as forward:
+        model(b)
+    with FlopCounterMode(display=False) as both:
+        model(b).sum().backward()
+    ops = {str(k) for k in forward.get_flop_counts()["Global"]}
+    assert ops == {"aten.addmm"}    # the projection, the GRU's gates, the head: nothing else
+    real, padded = bench_pipeline.team_flops(cfg, model.width, [shape], training=False)
+    assert forward.get_total_flops() == padded
+    bsz, _, _ = shape
+    h0_grad = layers * 2 * bsz * 3 * cfg.d_model * cfg.d_model
+    assert both.get_total_flops() == bench_pipeline.team_flops(
+        cfg, model.width, [shape], training=True)[1] - h0_grad
+    assert real < padded            # the batch has padding: the projection's real-step count is lower
+
+
+def test_team_fit_shapes_are_the_batches_fit_builds(runs, monkeypatch):
+    """Rebuilt without encoding, the team detector's batches are those ``team.fit`` hands to
+    ``train._optimise`` (order, sizes, padded steps, real steps; one part per batch: no
+    micro-batches), its model's token width is the one counted, and ``team_fit_cost`` counts the
+    epochs and the final validation pass as ``fit_cost`` does."""
+    trajs, y = runs
+    tc = TrainConfig(batch_size=8, threads=1)
+    cfg = TeamConfig(d_model=8, place_dim=2, head_hidden=4)
+    seen = {}
+
+    class Stop(Exception):
+        pass
+
+    def spy(model, opt, loss_fn, y_t, train_batches, val_batches, val_y, tc_, rng, bar=None):
+        seen.update(model=model, train=train_batches, val=val_batches, tc=tc_)
+        raise Stop
+
+    monkeypatch.setattr(train, "_optimise", spy)
+    with pytest.raises(Stop):
+        team.fit(trajs, y, cfg, tc)
+    s = train.split(trajs, y, tc.seed, tc.val_fraction, tc.test_fraction)
+    got_tr, got_va = bench_pipeline.team_fit_shapes(tc, trajs, s)
+
+    def shape(b):
+        return len(b.lengths), int(b.mask.shape[1]), int(b.mask.sum())
+
+    assert all(len(parts) == 1 for _, parts in seen["train"])
+    assert got_tr == [shape(b) for _, parts in seen["train"] for _, b in parts]
+    assert got_va == [shape(b) for _, b in seen["val"]]
+    assert max(L for _, L, _ in got_tr) > min(L for _, L, _ in got_tr)   # buckets of many lengths
+    assert (seen["tc"].epochs, seen["tc"].patience) == (cfg.epochs, cfg.patience)
+    w = seen["model"].width
+    f_tr = bench_pipeline.team_flops(cfg, w, got_tr, training=True)[0]
+    f_va = bench_pipeline.team_flops(cfg, w, got_va, training=False)[0]
+    one, three = (bench_pipeline.team_fit_cost(cfg, tc, trajs, y, s, e) for e in (1, 3))
+    assert one["flops"] == pytest.approx(f_tr + 2 * f_va)
+    assert three["flops"] - one["flops"] == pytest.approx(2 * (f_tr + f_va))
+    assert one["tokens"] == sum(len(trajs[i]) for i in s.train) and one["scores"] == 0
+
+
 def test_read_metrics_names_the_file_and_key(tmp_path):
     """Every metrics file is read before any work; a missing file, bad JSON or a missing key is an
     error naming the file (and the key)."""
@@ -105,7 +177,7 @@ def test_read_metrics_names_the_file_and_key(tmp_path):
     shutil.copytree(root / "figures" / "metrics", metrics)
     assert set(bench_pipeline.read_metrics(metrics, params)) >= {
         "train_low_level.json", "ablation_increased_heads.json", "ablation_layers_1.json",
-        "published.json", "beyond.json"}
+        "published.json", "beyond.json", "train_team_low_level.json", "published_team.json"}
     (metrics / "ablation_raw.json").write_text("{not json")
     with pytest.raises(ValueError, match=r"ablation_raw\.json: cannot read the pipeline's metrics"):
         bench_pipeline.read_metrics(metrics, params)
@@ -114,6 +186,17 @@ def test_read_metrics_names_the_file_and_key(tmp_path):
     del beyond["conditioned"]
     (metrics / "beyond.json").write_text(json.dumps(beyond))
     with pytest.raises(ValueError, match=r"beyond\.json: no key 'conditioned'"):
+        bench_pipeline.read_metrics(metrics, params)
+    shutil.copy(root / "figures" / "metrics" / "beyond.json", metrics / "beyond.json")
+    team_metrics = json.loads((metrics / "train_team_recurrency.json").read_text())
+    del team_metrics["train_seconds"]
+    (metrics / "train_team_recurrency.json").write_text(json.dumps(team_metrics))
+    with pytest.raises(ValueError, match=r"train_team_recurrency\.json: no key 'train_seconds'"):
+        bench_pipeline.read_metrics(metrics, params)
+    shutil.copy(root / "figures" / "metrics" / "train_team_recurrency.json",
+                metrics / "train_team_recurrency.json")
+    (metrics / "published_team.json").unlink()
+    with pytest.raises(ValueError, match=r"published_team\.json: cannot read"):
         bench_pipeline.read_metrics(metrics, params)
 
 

@@ -485,3 +485,36 @@ def test_cross_environment_rows_are_the_same_with_two_workers(tmp_path):
                                        params.train.val_fraction, params.train.test_fraction))
     assert rows[1]["mutual_exclusion"]["trained_here"] == pipeline._rounded(
         tr.evaluate(alone, d.trajectories, y))
+
+
+def test_cross_environment_fits_run_on_parallel_threads(tmp_path, monkeypatch):
+    """The office-floor fits run side by side on ``parallel.threads`` threads each (not
+    ``train.threads``), ``parallel.workers`` at a time."""
+    import dataclasses
+
+    from nwnlib import beyond as beyond_module
+    from nwnlib import pipeline
+    from nwnlib.experiments.beyond import cross_environment
+    from nwnlib.experiments.config import ParallelParams
+
+    params = pipeline.load(scale="smoke")
+    params = dataclasses.replace(params, cases=dataclasses.replace(params.cases,
+                                                                   names=["forbidden_zone"]),
+                                 model=TINY, train=dataclasses.replace(params.train, threads=2),
+                                 parallel=ParallelParams(workers=2, threads=1))
+    d = generate("forbidden_zone", 40, seed=3)
+    tr.save_checkpoint(tmp_path / "forbidden_zone.pt",
+                       tr.fit(d.trajectories, [int(r["label"]) for r in d.labels], TINY,
+                              tr.TrainConfig(epochs=1, threads=1)))
+    seen = []
+
+    def capture(tasks, workers, progress):
+        seen.append(([t.train for t in tasks], workers))
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(beyond_module, "fit_many", capture)
+    with pytest.raises(KeyboardInterrupt):
+        cross_environment(params, tmp_path, progress=False)
+    (trains, workers), = seen
+    assert workers == 2 and [t.threads for t in trains] == [1]
+    assert dataclasses.replace(trains[0], threads=2) == params.train

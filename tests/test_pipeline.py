@@ -152,6 +152,31 @@ def test_smoke_repro_writes_every_declared_figure(smoke_repo):
         assert f.is_file() and f.stat().st_size > 0, path
 
 
+def test_smoke_metrics_record_their_runtime(smoke_repo):
+    """Every metrics JSON of the graph says what ran it (``nwnlib.experiments.runtime``): the
+    device, the threads of its fits as params.yaml sets them at smoke scale, torch's version."""
+    import torch
+
+    params = yaml.safe_load((smoke_repo / "params.yaml").read_text())
+    threads = params["smoke"]["threads"]
+    side = {"workers": params["parallel"]["workers"],
+            "threads": min(threads, params["parallel"]["threads"])}
+    files = sorted((smoke_repo / "figures" / "metrics").glob("*.json"))
+    assert len(files) > 40
+    for f in files:
+        rt = json.loads(f.read_text())["runtime"]
+        assert rt["device"] == "cpu" and rt["gpu"] is None, f.name
+        assert rt["torch"] == torch.__version__ and rt["cores"] == os.cpu_count(), f.name
+        if f.name.startswith(("train_", "ablation_")) or f.name == "beyond.json":
+            assert rt["threads"] == threads, f.name
+        if f.name.startswith("published") or f.name == "beyond.json":
+            assert rt["side_by_side"] == side, f.name
+        else:
+            assert "side_by_side" not in rt, f.name
+        if f.name.startswith("published"):
+            assert "threads" not in rt, f.name
+
+
 def test_smoke_monitor_is_exact_on_mission_cases(smoke_repo):
     for case in CASES:
         m = json.loads((smoke_repo / "figures" / "metrics" / f"train_{case}.json").read_text())

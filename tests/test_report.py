@@ -177,6 +177,7 @@ def test_pipeline_load_names_a_bad_scale(tmp_path):
     ("beyond", {"cross_n": 7}, "even number"),
     ("parallel", {"workers": 0}, "params.yaml: parallel: workers must be at least 1, got 0"),
     ("parallel", {"wrokers": 2}, "parallel.wrokers: unknown key"),
+    ("parallel", {"threads": 0}, "params.yaml: parallel: threads must be at least 1, got 0"),
     ("train", {"device": "tpu"}, "params.yaml: train: train.device must be one of auto, cpu, cuda"),
 ])
 def test_new_sections_reject_bad_values(section, value, message):
@@ -290,5 +291,30 @@ def test_two_workers_give_the_rows_of_one(monkeypatch):
                         for r in pipeline.published(q, files=files)["rows"]]
     assert [r["fit_of"] for r in got[1]] == ["readme", "replay"]
     assert got[2] == got[1]
+
+
+def test_published_fits_run_on_parallel_threads(monkeypatch):
+    """Fits side by side run on ``parallel.threads`` threads each, not ``train.threads``: the
+    tasks handed to ``fit_many`` carry it, and the number of workers asked for."""
+    import dataclasses
+
+    from nwnlib import pipeline
+    from nwnlib.experiments.config import ParallelParams
+
+    files, p = _dataset2()
+    p = dataclasses.replace(p, train=dataclasses.replace(p.train, threads=2),
+                            parallel=ParallelParams(workers=3, threads=1))
+    seen = []
+
+    def capture(tasks, workers, progress):
+        seen.append(([t.train for t in tasks], workers))
+        raise KeyboardInterrupt   # the tasks are all this test needs
+
+    monkeypatch.setattr(pipeline, "fit_many", capture)
+    with pytest.raises(KeyboardInterrupt):
+        pipeline.published(p, files=files)
+    (trains, workers), = seen
+    assert workers == 3 and trains and {t.threads for t in trains} == {1}
+    assert {dataclasses.replace(t, threads=2) for t in trains} == {p.train}
     with pytest.raises(ValueError, match="workers must be at least 1, got 0"):
         ParallelParams(workers=0)

@@ -115,12 +115,14 @@ def cross_environment(params: Params, models_dir: str | Path,
     """Each case generated on ``beyond.other_environment`` (``beyond.cross_n`` runs; nominal
     durations with noise: no VMAS table there); the mall's per-case model tested on its test
     split, and a model trained there (same split). The seven fits run
-    ``params.parallel.workers`` at a time (:func:`parallel.fit_many`: the same rows with any
-    number of workers but for ``train_seconds_here``)."""
+    ``params.parallel.workers`` at a time on ``parallel.threads`` threads each
+    (:func:`parallel.fit_many`: the same rows with any number of workers but for
+    ``train_seconds_here``)."""
     from ..data.generate import generate
     from ..detect import train
 
     env_name = params.beyond.other_environment
+    fit_train = params.parallel.side_by_side(params.train)   # parallel.threads per fit
     mall, tasks = {}, []   # per case: the mall model's row; the fit on the other map
     for case in params.cases.names:
         d = generate(case, params.beyond.cross_n, params.seed, env_name, params.generator)
@@ -134,8 +136,7 @@ def cross_environment(params: Params, models_dir: str | Path,
             p = train.predict(model, test, vocab)
         mall[case] = {"mall_model": _rounded(train.metrics([y[i] for i in s.test], p, threshold)),
                       "mall_model_warnings": [str(w.message) for w in caught]}
-        tasks.append(FitTask(d.trajectories, y, params.model, params.train, f"{env_name} {case}",
-                             s))
+        tasks.append(FitTask(d.trajectories, y, params.model, fit_train, f"{env_name} {case}", s))
     fitted = fit_many(tasks, params.parallel.workers, progress)
     rows = {}
     for (case, row), task, there in zip(mall.items(), tasks, fitted, strict=True):

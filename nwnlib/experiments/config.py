@@ -169,14 +169,28 @@ class MineParams:
 
 @dataclass(frozen=True)
 class ParallelParams:
-    """``parallel``: how many independent fits run at a time (``experiments.parallel``); the
-    results do not depend on it, so no stage lists it as a parameter."""
+    """``parallel``: the stages that train several independent fits (``published``,
+    ``published_team``, ``beyond``'s office-floor fits) run ``workers`` of them at a time
+    (``experiments.parallel``), each on ``threads`` threads in place of ``train.threads``.
+    The results do not depend on ``workers`` (no stage lists it as a parameter); ``threads``
+    rounds the matmuls, so those stages list it. Keep ``workers x threads <= cores``.
+
+    >>> ParallelParams(workers=2, threads=1).side_by_side(TrainConfig(threads=2)).threads
+    1
+    """
 
     workers: int = 1
+    threads: int = 1
 
     def __post_init__(self) -> None:
         if self.workers < 1:
             raise ValueError(f"workers must be at least 1, got {self.workers}")
+        if self.threads < 1:
+            raise ValueError(f"threads must be at least 1, got {self.threads}")
+
+    def side_by_side(self, train: TrainConfig) -> TrainConfig:
+        """``train`` as each fit run side by side uses it: ``threads`` threads."""
+        return dataclasses.replace(train, threads=self.threads)
 
 
 @dataclass(frozen=True)
@@ -237,6 +251,7 @@ def scaled(params: Params) -> Params:
         params, cases=dataclasses.replace(params.cases, n=s.n),
         train=dataclasses.replace(params.train, epochs=min(s.epochs, params.train.epochs),
                                   threads=s.threads),
+        parallel=dataclasses.replace(params.parallel, threads=min(s.threads, params.parallel.threads)),
         team=dataclasses.replace(params.team, epochs=min(s.epochs, params.team.epochs)),
         ablation=dataclasses.replace(params.ablation, epochs=min(s.epochs, params.ablation.epochs)),
         beyond=dataclasses.replace(params.beyond, held_out_n=s.n, cross_n=s.n,

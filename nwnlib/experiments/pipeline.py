@@ -343,8 +343,9 @@ def published(params: Params, root: str | Path = ".", progress: bool = True,
     file and its test set the README's labels (Dataset2), the README's fit is reported for both
     (training is deterministic: a second fit would be the same); ``fit_of`` names the labels
     each row's model was trained on. ``family``: the paper's detector or the team detector. The
-    fits run ``params.parallel.workers`` at a time (:func:`parallel.fit_many`: the same rows
-    with any number of workers but for ``train_seconds``)."""
+    fits run ``params.parallel.workers`` at a time on ``parallel.threads`` threads each
+    (:func:`parallel.fit_many`: the same rows with any number of workers but for
+    ``train_seconds``)."""
     from ..detect import detectors, train
 
     files = files if files is not None else published_files(params, root)
@@ -357,9 +358,10 @@ def published(params: Params, root: str | Path = ".", progress: bool = True,
         plan.append((k, labels, y, y_test, first.get(key)))
         first.setdefault(key, len(plan) - 1)
     config = family_config(params, family)
+    fit_train = params.parallel.side_by_side(params.train)   # parallel.threads per fit
     fitted = [i for i, (*_, same) in enumerate(plan) if same is None]
     results = dict(zip(fitted, fit_many(
-        [FitTask(files[f"Dataset{plan[i][0]}_noisy"][0], plan[i][2], config, params.train,
+        [FitTask(files[f"Dataset{plan[i][0]}_noisy"][0], plan[i][2], config, fit_train,
                  f"{family} Dataset{plan[i][0]} {plan[i][1]} ({n + 1}/{len(fitted)})")
          for n, i in enumerate(fitted)], params.parallel.workers, progress), strict=True))
     rows = []
