@@ -4,6 +4,7 @@ A deterministic hypothesis profile; notebooks run at smoke scale and write to a 
 """
 
 import os
+import shutil
 import tempfile
 
 from hypothesis import settings
@@ -12,8 +13,20 @@ settings.register_profile("ci", deadline=None, max_examples=100, derandomize=Tru
 settings.load_profile("ci")
 
 
+_made: list[str] = []   # the figures folder this process made (removed when the run ends)
+
+
 def pytest_configure(config):
     # The notebooks nbval executes read these (their parameters cell): smoke scale, and figures
     # written outside the repository so a test run leaves the committed figures/ untouched.
+    # xdist's workers inherit the controller's folder.
     os.environ.setdefault("NWN_SCALE", "smoke")
-    os.environ.setdefault("NWN_FIGURES", tempfile.mkdtemp(prefix="nwn-figures-"))
+    if "NWN_FIGURES" not in os.environ:
+        _made.append(tempfile.mkdtemp(prefix="nwn-figures-"))
+        os.environ["NWN_FIGURES"] = _made[-1]
+
+
+def pytest_unconfigure(config):
+    while _made:
+        shutil.rmtree(_made.pop(), ignore_errors=True)
+        os.environ.pop("NWN_FIGURES", None)

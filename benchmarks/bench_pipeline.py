@@ -194,18 +194,34 @@ def read_metrics(directory: Path, params) -> dict[str, dict]:
     return out
 
 
+def stage_walls(path: Path) -> dict[str, float]:
+    """Seconds per stage family (``train@a`` and ``train@b`` add up under ``train``) of the
+    full-scale run that ``nwn reproduce`` kept in ``path`` (``{scale: {stage: seconds}}``)."""
+    try:
+        full = json.loads(path.read_text())["full"]
+        out: dict[str, float] = {}
+        for stage, sec in full.items():
+            out[stage.split("@")[0]] = out.get(stage.split("@")[0], 0.0) + float(sec)
+        return out
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as e:
+        raise SystemExit(f"{path}: cannot read nwn reproduce's full-scale stage seconds ({e!r})") from e
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--peak-repeat", type=int, default=5)
     ap.add_argument("--params", default="params.yaml")
     ap.add_argument("--metrics", default="figures/metrics", help="the pipeline's metrics files")
+    ap.add_argument("--stage-seconds", default=None,
+                    help="nwn reproduce's build/stage_seconds.json: each stage's wall beside its floor")
     a = ap.parse_args(argv)
     t_all, c_all = time.perf_counter(), time.process_time()
     root = Path(a.params).resolve().parent
     params = pipeline.load(a.params, "full")
     try:
         m = read_metrics(Path(a.metrics), params)
+        walls = None if a.stage_seconds is None else stage_walls(Path(a.stage_seconds))
     except ValueError as e:
         raise SystemExit(str(e)) from e
 
@@ -304,7 +320,17 @@ def main(argv=None) -> int:
                       f"{100 * floor_timed / sec:.0f} %" if sec else "-"])
     srows.append(["all", str(total[3]), f"{total[0] / 60:.1f}", f"{total[1] / 60:.1f}",
                   f"{100 * total[2] / total[1]:.0f} %"])
-    table(["stage", "fits", "FLOP floor min", "measured min (timed fits)", "floor / measured"], srows)
+    head = ["stage", "fits", "FLOP floor min", "measured min (timed fits)", "floor / measured"]
+    if walls is not None:   # the stages' walls: fits side by side overlap, their seconds add up
+        for row in srows:
+            wall = (sum(walls.values()) if row[0] == "all" else walls.get(row[0]))
+            floor = total[0] if row[0] == "all" else stages[row[0]][0]
+            row += ["-", "-"] if not wall else [f"{wall / 60:.1f}", f"{wall / floor:.1f}"]
+        head += ["stage wall min", "wall / floor"]
+        print(f"every stage of {a.stage_seconds}, fits or none: {sum(walls.values()) / 60:.1f} min; "
+              f"the graph's stages without fits: {', '.join(k for k in walls if k not in stages)}")
+        print()
+    table(head, srows)
     print(f"the training FLOPs alone need {total[0] / 60:.1f} min at the peak; a 30-minute pipeline "
           f"would have to train at {100 * total[0] / 60 / 30:.0f} % of the peak with nothing else "
           "(environment, simulation, generation, inference, notebooks) taking any time")

@@ -22,8 +22,6 @@ CHECK = "NBVAL_CHECK_OUTPUT"
 def execute(nb: nbformat.NotebookNode, path: Path) -> None:
     from nbclient import NotebookClient
 
-    os.environ.setdefault("NWN_SCALE", "smoke")
-    os.environ.setdefault("NWN_FIGURES", tempfile.mkdtemp(prefix="nwn-figures-"))
     NotebookClient(nb, kernel_name="python3", resources={"metadata": {"path": str(path.parent)}}).execute()
 
 
@@ -52,12 +50,16 @@ def main() -> None:
     ap.add_argument("--execute", action="store_true")
     ap.add_argument("notebooks", nargs="+", type=Path)
     args = ap.parse_args()
-    for path in args.notebooks:
-        nb = nbformat.read(path, as_version=4)
-        if args.execute:
-            execute(nb, path)
-        nbformat.write(clean(nb), path)
-        print(f"cleaned {path}")
+    with tempfile.TemporaryDirectory(prefix="nwn-figures-") as figures:   # removed at the end
+        if args.execute:   # smoke scale, figures outside the repository
+            os.environ.setdefault("NWN_SCALE", "smoke")
+            os.environ.setdefault("NWN_FIGURES", figures)
+        for path in args.notebooks:
+            nb = nbformat.read(path, as_version=4)
+            if args.execute:
+                execute(nb, path)
+            nbformat.write(clean(nb), path)
+            print(f"cleaned {path}")
 
 
 if __name__ == "__main__":

@@ -5,6 +5,7 @@ and ``bench_patience``'s replay of early stopping against real fits."""
 
 from __future__ import annotations
 
+import json
 import random
 import sys
 from pathlib import Path
@@ -217,3 +218,15 @@ def test_patience_replay_is_what_a_shorter_patience_fits(runs):
         assert bench_patience.replay(losses, patience, tc.min_delta, 8) == (
             len(short.history), short.best_epoch)
         assert len(short.history) < 8 and short.history == long.history[:len(short.history)]
+
+
+def test_stage_walls_add_a_stage_familys_items_and_name_a_bad_file(tmp_path):
+    """``--stage-seconds``: nwn reproduce's full-scale seconds, ``train@a`` and ``train@b`` under
+    ``train``; the smoke scale's are not read; a file without them is an error naming it."""
+    f = tmp_path / "stage_seconds.json"
+    f.write_text(json.dumps({"full": {"train@a": 10.5, "train@b": 4.5, "beyond": 7},
+                             "smoke": {"train@a": 1000}}))
+    assert bench_pipeline.stage_walls(f) == {"train": 15.0, "beyond": 7.0}
+    f.write_text(json.dumps({"smoke": {"train@a": 1}}))
+    with pytest.raises(SystemExit, match="stage_seconds.json: cannot read nwn reproduce's full-scale"):
+        bench_pipeline.stage_walls(f)

@@ -6,6 +6,7 @@ import json
 import os
 import platform
 import subprocess
+from pathlib import Path
 
 import pytest
 import torch
@@ -13,6 +14,8 @@ import torch
 from nwnlib.detect.detector_params import TrainConfig
 from nwnlib.experiments import runtime
 from nwnlib.experiments.config import ParallelParams, Params, scaled
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_record_names_the_device_threads_machine_and_versions():
@@ -68,3 +71,23 @@ def test_write_metrics_adds_the_record_atomically(tmp_path):
     assert path.read_text() == before and sorted(p.name for p in tmp_path.iterdir()) == ["m.json"]
     with pytest.raises(ValueError, match="m.json: the summary already holds a 'runtime' key"):
         runtime.write_metrics(path, {"runtime": 1}, {"device": "cpu"})
+
+
+@pytest.mark.parametrize("workers", [[], ["-n", "2"]])
+def test_a_test_run_leaves_no_figures_folder_behind(tmp_path, workers):
+    """conftest.py gives the notebooks a figures folder outside the repository for the run and
+    removes it at the end (with xdist, one folder that the workers share)."""
+    import sys
+
+    probe = tmp_path / "test_probe.py"
+    probe.write_text("import os\n\ndef test_folder():\n"
+                     "    assert os.path.isdir(os.environ['NWN_FIGURES'])\n"
+                     "    open(os.path.join(os.environ['NWN_FIGURES'], 'f.png'), 'w').close()\n")
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    env = {k: v for k, v in os.environ.items() if k not in ("NWN_FIGURES", "PYTEST_XDIST_WORKER")}
+    run = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
+                          "-o", "addopts=", "-p", "conftest", *workers, str(probe)],
+                         cwd=ROOT, env={**env, "TMPDIR": str(tmp)}, capture_output=True, text=True)
+    assert run.returncode == 0, run.stdout + run.stderr
+    assert [p.name for p in tmp.iterdir() if p.name.startswith("nwn-figures-")] == []
