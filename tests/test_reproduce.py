@@ -104,12 +104,23 @@ def test_estimates_come_from_the_metrics_a_stage_wrote(tmp_path):
 
 
 def test_the_time_left_follows_the_pace_of_the_finished_stages():
-    clock = iter([0.0, 0.0, 30.0, 30.0, 40.0]).__next__
-    p = reproduce.Progress(["a", "b", "c"], {"a": 10.0, "b": 20.0, "c": 40.0}, clock=clock)
-    assert "about 70 s left" in p.line("Running stage 'a':")
-    p.line("Updating lock file 'dvc.lock'")                 # a: 30 s for 10 expected
-    assert "[2/3] b | 30 s elapsed | about 3.0 min left" in p.line("Running stage 'b':")
+    """A long stage twice as slow as expected doubles most of the rest; a short one barely
+    moves it (the plan counts as PACE_PRIOR seconds of stages on time)."""
+    clock = iter([0.0, 0.0, 3000.0, 3000.0, 3010.0]).__next__
+    p = reproduce.Progress(["a", "b", "c"], {"a": 1500.0, "b": 600.0, "c": 1200.0}, clock=clock)
+    assert "about 55.0 min left" in p.line("Running stage 'a':")
+    p.line("Updating lock file 'dvc.lock'")                 # a: 3000 s for 1500 expected
+    pace = (3000 + reproduce.PACE_PRIOR) / (1500 + reproduce.PACE_PRIOR)
+    assert pace > 1.8
+    assert (f"[2/3] b | 50.0 min elapsed | about {reproduce.duration(pace * 1800)} left"
+            in p.line("Running stage 'b':"))
     assert p.line("Running stage 'zz':").startswith("[?] zz | ")   # one the plan did not name
+    clock = iter([0.0, 0.0, 13.0, 13.0]).__next__
+    q = reproduce.Progress(["m", "n"], {"m": 20.0, "n": 6000.0}, clock=clock)
+    q.line("Running stage 'm':")
+    q.line("Updating lock file 'dvc.lock'")                 # m: 13 s for 20 expected
+    assert 0.97 < q.left() / 6000 < 1.0
+    assert "about 1 h 38 min left" in q.line("Running stage 'n':")
 
 
 def test_a_fit_prints_one_line_per_epoch_and_a_last_line(capsys):

@@ -36,6 +36,7 @@ from ..detect.progress import duration
 __all__ = ["STAGE_OVERHEAD", "Progress", "expected_seconds", "plan", "recorded_seconds", "run"]
 
 STAGE_OVERHEAD = 20.0   # s: a kernel's start, imports and I/O of a stage (estimate)
+PACE_PRIOR = 300.0      # s: how much of the plan the pace of finished stages must outweigh
 SECONDS_KEYS = ("train_seconds", "train_seconds_here", "seconds")   # fits and searches
 RUNNING = re.compile(r"^Running stage '([^']+)':")
 LOCKED = re.compile(r"^Updating lock file")
@@ -137,10 +138,10 @@ class Progress:
     >>> print(p.line("Running stage 'a':"), end="")
     [1/2] a | 0 s elapsed | about 80 s left
     Running stage 'a':
-    >>> p.line("Updating lock file 'dvc.lock'")   # a took 60 s: 1.5 times the expected
+    >>> p.line("Updating lock file 'dvc.lock'")   # a took 60 s for 40: pace (60 + 300) / (40 + 300)
     "Updating lock file 'dvc.lock'\\n"
     >>> print(p.line("Running stage 'b':"), end="")
-    [2/2] b | 60 s elapsed | about 60 s left
+    [2/2] b | 60 s elapsed | about 42 s left
     Running stage 'b':
     >>> p.finished
     {'a': 60.0}
@@ -163,9 +164,12 @@ class Progress:
         return (f"{len(self.plan)} stages to run, expected about {duration(total)} ({each})\n")
 
     def left(self) -> float:
-        """Expected seconds of the stages not finished, rescaled by the finished ones' pace."""
+        """Expected seconds of the stages not finished, rescaled by the finished ones' pace
+        (the plan counting as :data:`PACE_PRIOR` seconds of stages on time, so that a few short
+        stages do not swing it)."""
         done_expected = sum(self.expected.get(s, 0.0) for s in self.finished)
-        pace = sum(self.finished.values()) / done_expected if done_expected > 0 else 1.0
+        done = sum(self.finished[s] for s in self.finished if s in self.expected)
+        pace = (done + PACE_PRIOR) / (done_expected + PACE_PRIOR)
         return pace * sum(self.expected.get(s, 0.0) for s in self.plan if s not in self.finished)
 
     def line(self, text: str) -> str:
