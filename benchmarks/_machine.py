@@ -3,20 +3,9 @@
 from __future__ import annotations
 
 import os
-import platform
 import time
-from pathlib import Path
 
-
-def cpu_model() -> str:
-    """The CPU model name from /proc/cpuinfo (else what platform knows)."""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
+from nwnlib.experiments.runtime import cpu_model  # noqa: F401 (the benchmarks' machine line)
 
 
 def table(header: list[str], rows: list[list[str]]) -> None:
