@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import random
+import re
 import sys
 from pathlib import Path
 
@@ -183,19 +184,14 @@ def test_read_metrics_names_the_file_and_key(tmp_path):
     with pytest.raises(ValueError, match=r"ablation_raw\.json: cannot read the pipeline's metrics"):
         bench_pipeline.read_metrics(metrics, params)
     shutil.copy(root / "figures" / "metrics" / "ablation_raw.json", metrics / "ablation_raw.json")
-    beyond = json.loads((metrics / "beyond.json").read_text())
-    del beyond["conditioned"]
-    (metrics / "beyond.json").write_text(json.dumps(beyond))
-    with pytest.raises(ValueError, match=r"beyond\.json: no key 'conditioned'"):
-        bench_pipeline.read_metrics(metrics, params)
-    shutil.copy(root / "figures" / "metrics" / "beyond.json", metrics / "beyond.json")
-    team_metrics = json.loads((metrics / "train_team_recurrency.json").read_text())
-    del team_metrics["train_seconds"]
-    (metrics / "train_team_recurrency.json").write_text(json.dumps(team_metrics))
-    with pytest.raises(ValueError, match=r"train_team_recurrency\.json: no key 'train_seconds'"):
-        bench_pipeline.read_metrics(metrics, params)
-    shutil.copy(root / "figures" / "metrics" / "train_team_recurrency.json",
-                metrics / "train_team_recurrency.json")
+    for name, key in (("beyond.json", "conditioned"), ("train_team_recurrency.json",
+                                                       "train_seconds")):
+        data = json.loads((metrics / name).read_text())   # the key removed: an error naming both
+        del data[key]
+        (metrics / name).write_text(json.dumps(data))
+        with pytest.raises(ValueError, match=rf"{re.escape(name)}: no key '{key}'"):
+            bench_pipeline.read_metrics(metrics, params)
+        shutil.copy(root / "figures" / "metrics" / name, metrics / name)
     (metrics / "published_team.json").unlink()
     with pytest.raises(ValueError, match=r"published_team\.json: cannot read"):
         bench_pipeline.read_metrics(metrics, params)

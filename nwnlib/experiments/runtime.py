@@ -3,9 +3,9 @@
 Each pipeline notebook writes its ``figures/metrics/*.json`` through :func:`write_metrics`,
 which adds a ``runtime`` entry: the device the fits ran on (``train.device`` resolved), the
 threads per fit, the workers and threads of fits run side by side, the CPU, its cores, the GPU
-if any, torch's and Python's versions. The measured seconds beside it are only comparable between runs whose
-records agree; the tables themselves are the same bytes on the same code, parameters and
-machine class.
+if any, torch's and Python's versions. The measured seconds beside it are only comparable
+between runs whose records agree; the tables themselves are the same bytes on the same code,
+parameters and machine class.
 """
 
 from __future__ import annotations
