@@ -103,7 +103,12 @@ mine:                  # notebooks 09-11: the mission learned from labelled runs
     beam: 1600         # chains of single propositions kept per length
     strict: false      # also ordered visits with strict links, F(a & X F b)
     until: false       # also ordered phases, a U (b U c)
+    precedence: true   # also precedences, !b U a (b not before a)
+    visits: true       # also repeated visits, F(a & F(!a & F a))
+    factors: false     # also factors, F(a & X(b & X c))
+    positions: false   # also positions from the start, X X a and X X !a
     validation: 0.2    # held-out share to choose smallest / specific (when no split is given)
+    prefer: specific   # on a validation tie: the most specific (or smallest)
     seed: 0
   cases: [forbidden_zone, sequentiality, mutual_exclusion, conditional_access, simultaneity,
           recurrency]

@@ -424,6 +424,7 @@ def _cmd_mine(args: argparse.Namespace) -> int:
     from .data import outputs
     from .data.mine import mine_dataset, mine_traces
     from .ltl.learn import LearnParams
+    from .ltl.patterns import FAMILIES
 
     if (args.data is None) == (args.traces is None):
         raise ValueError("give one of --data DIR (a dataset directory) and --traces FILE.json")
@@ -432,9 +433,12 @@ def _cmd_mine(args: argparse.Namespace) -> int:
                          "traces are letters already")
     _output(args.out, _mined_kind(), args)
     options = {k: v for k, v in (("budget", args.budget), ("max_size", args.max_size),
-                                 ("max_error", args.max_error), ("seed", args.seed))
+                                 ("max_error", args.max_error), ("seed", args.seed),
+                                 ("prefer", args.prefer))
                if v is not None}
-    options.update(strict=args.strict, until=args.until)
+    options["strict"] = args.strict
+    options.update({f.option: getattr(args, f.option) for f in FAMILIES.values()
+                    if f.option and getattr(args, f.option) is not None})
     try:
         params = LearnParams(**options)
     except ValueError as exc:
@@ -461,6 +465,7 @@ def build_parser() -> argparse.ArgumentParser:
     from .data.generate import GeneratorParams
     from .detect.detector_params import DEVICES, TeamConfig, TrainConfig
     from .lowlevel.params import PROFILES, SimulationParams
+    from .ltl.patterns import FAMILIES
     from .ltl.search import LearnParams
 
     gen, learn = GeneratorParams(), LearnParams()
@@ -584,7 +589,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("mine", help="learn the mission (an LTLf formula) from labelled runs",
                        description="Learn an LTLf formula that the normal runs (label 0) of a "
                                    "dataset directory satisfy and its spurious runs (label 1) "
-                                   "violate: ordered visits, avoidances, guards and responses "
+                                   "violate: ordered visits, avoidances, guards, responses, "
+                                   "precedences and repeated visits "
                                    "combined by & and |. JSON on stdout: formula, size, seconds, "
                                    "consistent, train counts (and test counts with --test). Exit "
                                    "status 3 (the JSON still printed) when the formula "
@@ -607,9 +613,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help="share of the runs the formula may misclassify, for noisy labels "
                         f"({learn.max_error:g})")
     p.add_argument("--seed", type=int, help=f"seed of the held-out validation split ({learn.seed})")
+    p.add_argument("--prefer", choices=["specific", "smallest"],
+                   help="the formula kept when both fit the held-out runs equally: the most "
+                        f"specific or the smallest ({learn.prefer})")
     p.add_argument("--strict", action="store_true",
                    help="also ordered visits with strict links, F(a & X F b)")
-    p.add_argument("--until", action="store_true", help="also ordered phases, a U (b U c)")
+    for fam in FAMILIES.values():   # the pattern families a flag switches (the registry's)
+        if fam.option:
+            on = getattr(learn, fam.option)
+            p.add_argument(f"--{fam.option}", action=argparse.BooleanOptionalAction, default=None,
+                           help=f"{fam.help} ({'on' if on else 'off'} by default)")
     p.add_argument("--out", metavar="FILE.json", help="also write the JSON here")
     _add_force(p)
     p.set_defaults(func=_cmd_mine)

@@ -229,14 +229,100 @@ def test_stage_walls_add_a_stage_familys_items_and_name_a_bad_file(tmp_path):
 
 
 def test_bench_families_runs_every_family_at_toy_size(capsys):
-    """``bench_families.py`` at its smallest grid point: one instance of each of the five
-    families, each line and the table filled in (its code runs, not only its import)."""
+    """``bench_families.py`` at its smallest grid point, budget 1 s, all three learners (ours,
+    Scarlet, RPNI): one instance of each of the five families, a line per instance and learner
+    (none an error), and every family's row of the table filled in for every learner: solved
+    counts, medians where something was solved, the ratio, sizes and Bolt's reference figures."""
     import bench_families
 
     assert bench_families.main(["--max-traces", "20", "--max-length", "16", "--budget", "1"]) == 0
     out = capsys.readouterr().out
-    rows = [line for line in out.splitlines() if line.startswith("| ") and "family" not in line]
-    assert [r.split(" | ")[0][2:] for r in rows] == ["Subword", "Subset", "OrderedSequence",
-                                                      "RandomBooleanCombinationsofFactors", "Hamming"]
-    assert all(r.split(" | ")[1] == "1" for r in rows)
-    assert out.count("consistent ") == 5
+    families = ["Subword", "Subset", "OrderedSequence", "RandomBooleanCombinationsofFactors",
+                "Hamming"]
+    learners = ["ours", "Scarlet", "RPNI"]
+    lines = [line for line in out.splitlines() if " solved " in line and ": solved " in line]
+    assert [(line.split("_")[0], line.split(" ")[1][:-1]) for line in lines] == [
+        (f, lr) for f in families for lr in learners]
+    assert not [line for line in lines if "error:" in line]
+    table = [line for line in out.splitlines() if line.startswith("| ")]
+    head = [c.strip() for c in table[0].strip("|").split("|")]
+    rows = [[c.strip() for c in r.strip("|").split("|")] for r in table[1:]]
+    assert [r[0] for r in rows] == families
+    assert all(len(r) == len(head) and all(r) for r in rows)
+    for lr in learners:
+        solved = head.index(f"solved {lr}")
+        median = head.index(f"median s {lr} (solved)")
+        for r in rows:
+            assert r[1] == "1" and r[solved] in ("0", "1")
+            assert (r[median] == "—") == (r[solved] == "0")
+            if r[median] != "—":
+                float(r[median])
+    ratio = head.index("median ratio ours/Scarlet on instances both solved")
+    for r in rows:
+        both = r[head.index("solved ours")] == r[head.index("solved Scarlet")] == "1"
+        assert (r[ratio] != "—") == both
+    for lr in ("ours", "Scarlet"):
+        assert all(" of " in r[head.index(f"size <= known {lr} (solved)")] for r in rows)
+    states = head.index("RPNI median DFA states (solved)")
+    bolt = next(i for i, h in enumerate(head) if h.startswith("Bolt (reference, from the issue"))
+    for f, r in zip(families, rows, strict=True):
+        n, solved, med = bench_families.BOLT[f]
+        assert r[bolt] == f"{n} / {solved} / {med:.2f}"
+        assert r[states] == "—" or int(r[states]) >= 1
+
+
+def test_bench_families_floor_at_toy_size(capsys):
+    """``--floor`` with one call per family: ours' seconds per call beside one ``nwn mine
+    --traces`` subprocess on each family's 20-trace, length-16 instance, its own learn seconds
+    read back from the CLI's JSON."""
+    import bench_families
+
+    assert bench_families.main(["--floor", "--floor-repeats", "1", "--budget", "0.5"]) == 0
+    out = capsys.readouterr().out
+    rows = [[c.strip() for c in r.strip("|").split("|")] for r in out.splitlines()
+            if r.startswith("| ") and "instance" not in r]
+    assert [r[0].split("_")[0] for r in rows] == list(bench_families.FAMILIES)
+    assert all("_n20_L16_" in r[0] and r[1] == "1" for r in rows)
+    for r in rows:
+        ours, wall, cli_learn, overhead = map(float, r[2:])
+        assert 0 < ours and 0 <= cli_learn < wall and overhead > 0
+
+
+def test_bench_user_missions_runs_every_mission_at_toy_size(capsys):
+    """``bench_user_missions.py`` on the office floor at toy size (40 runs to learn from, 40
+    held out, 100 fresh runs, budget 1 s): a line per mission (none an error), and every
+    mission's row of the table filled in: the learned formula, its size, ``consistent``, the
+    training errors, the held-out F1 and its counts (summing to the held-out runs), the
+    learner's seconds, its choice, the language comparison and the fresh-run disagreements."""
+    import bench_user_missions
+
+    assert bench_user_missions.main(["--train", "40", "--test", "40", "--fresh", "100",
+                                     "--budget", "1"]) == 0
+    out = capsys.readouterr().out
+    names = list(bench_user_missions.MISSIONS)
+    assert len(names) == 8
+    lines = [line for line in out.splitlines() if line.split(" ")[0] in names]
+    assert [line.split(" ")[0] for line in lines] == names
+    assert not [line for line in lines if "error:" in line]
+    table = [line for line in out.splitlines() if line.startswith("| ")]
+
+    def cells(r):
+        return [c.strip().replace("\\|", "|") for c in re.split(r"(?<!\\)\|", r.strip()[1:-1])]
+
+    head, rows = cells(table[0]), [cells(r) for r in table[1:]]
+    assert [r[0] for r in rows] == names
+    assert all(len(r) == len(head) and all(r) and "—" not in r for r in rows)
+    seconds = next(i for i, h in enumerate(head) if h.startswith("learner s ("))
+    for r in rows:
+        assert r[head.index("learned formula")].startswith("`")
+        assert int(r[head.index("size")]) >= 1
+        assert r[head.index("consistent")] in ("True", "False")
+        assert int(r[head.index("training errors")]) >= 0
+        assert 0 <= float(r[head.index("held-out F1")]) <= 1
+        assert sum(map(int, r[head.index("tp / fp / fn / tn")].split(" / "))) == 40
+        assert float(r[seconds]) > 0
+        assert r[head.index("choice")] in ("smallest", "specific", "general")
+        assert r[head.index("same language")] in ("yes", "no", "unknown")
+        assert r[head.index("fresh runs disagreeing")].endswith(" spurious accepted)")
+    assert next(r for r in rows if r[0] == "alternatives")[2] == \
+        "`F(y10 & F y1) | F(y8 & F y2)`"   # a formula's | escaped in the table, read back

@@ -19,7 +19,7 @@ from nwnlib.data.mine import disagreements, mine_runs
 from nwnlib.ltl import patterns as pat
 from nwnlib.ltl.compare import equivalent
 from nwnlib.ltl.learn import LearnParams, confusion, learn
-from nwnlib.ltl.patterns import Chain, Guard, Never, Response, Traces, conjunction, size
+from nwnlib.ltl.patterns import Traces, conjunction, size
 from nwnlib.ltl.syntax import (
     Always,
     And,
@@ -36,18 +36,12 @@ from nwnlib.ltl.syntax import (
 ABC = ("a", "b", "c", "d")
 letters = st.frozensets(st.sampled_from(ABC), max_size=3)
 trace_lists = st.lists(st.lists(letters, min_size=1, max_size=8), min_size=1, max_size=12)
-atoms = st.frozensets(st.sampled_from(ABC), min_size=1, max_size=2)
-chains = st.builds(
-    lambda a, x: Chain(tuple(a), tuple([False] + x[: len(a) - 1]) if len(a) > 1 and any(x) else ()),
-    st.lists(atoms, min_size=1, max_size=4), st.lists(st.booleans(), min_size=3, max_size=3))
-patterns = st.one_of(
-    chains,
-    st.builds(lambda a: pat.Until(tuple(a)), st.lists(atoms, min_size=1, max_size=3)),
-    st.builds(Never, atoms),
-    st.builds(Guard, atoms, st.sampled_from(ABC)),
-    st.builds(Response, atoms, atoms))
+# every registered family's random instances (a family added to the registry is tested here)
+patterns = st.one_of(*[st.builds(fam.cls.example, st.randoms(use_true_random=False), st.just(ABC))
+                       for fam in pat.FAMILIES.values()])
 
 
+@settings(max_examples=300)
 @given(patterns, trace_lists)
 def test_pattern_evaluation_equals_the_monitor(p, traces):
     got = p.holds(Traces.of(traces, ABC))
@@ -198,6 +192,23 @@ def test_bad_parameters_are_errors_naming_them():
         LearnParams(max_error=0.7)
     with pytest.raises(ValueError, match="budget: expected > 0"):
         LearnParams(budget=0)
+    with pytest.raises(ValueError, match="prefer: expected 'specific' or 'smallest', got 'small'"):
+        LearnParams(prefer="small")
+
+
+def test_prefer_decides_a_tie_and_only_a_tie():
+    """With no validation runs (a tie by construction) ``prefer`` picks the kind; the two
+    candidates are the same either way."""
+    rng = random.Random(5)   # every run ends at e: the specific formula says so too
+    traces = [t + [frozenset({"e"})] for t in random_traces(rng, 120, props=("a", "b", "c", "d"))]
+    y = [0 if ltl.holds(ltl.parse("F(a & F b)"), t) else 1 for t in traces]
+    spec = learn(traces, y, validation=0, budget=5)
+    small = learn(traces, y, validation=0, budget=5, prefer="smallest")
+    assert (spec.choice, small.choice) == ("specific", "smallest")
+    assert spec.smallest.formula == small.smallest.formula
+    assert spec.specific.formula == small.specific.formula
+    assert small.formula == small.smallest.formula and spec.formula == spec.specific.formula
+    assert (str(small.formula), str(spec.formula)) == ("F(a & F b)", "F(a & F(b & F e))")
 
 
 # -- missions of the NWN, learned from generated runs ------------------------------------------

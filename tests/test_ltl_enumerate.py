@@ -192,6 +192,36 @@ def random_instance(n: int, length: int, seed: int):
     return traces, [rng.randint(0, 1) for _ in traces]
 
 
+def _seeded_instance():
+    rng = random.Random(3)
+    mission = parse("F(a & F(b & F(c & F d))) | X X e")
+    traces = [[frozenset(q for q in "abcde" if rng.random() < 0.3) for _ in range(rng.randint(5, 12))]
+              for _ in range(300)]
+    return mission, traces, [0 if holds(mission, t) else 1 for t in traces]
+
+
+def test_seeds_are_parts_of_combinations_beyond_the_enumerated_sizes():
+    """A disjunction of an 11-node chain and ``X X e``: beyond what the enumeration reaches in
+    the time given, found at once with the chain as a seed (and its formula is the seed's,
+    not another formula's: the seed's id stays valid as more formulas are kept)."""
+    mission, traces, y = _seeded_instance()
+    seed = parse("F(a & F(b & F(c & F d)))")
+    plain = enumerate_learn(traces, y, max_size=30, deadline=time.perf_counter() + 2)
+    seeded = enumerate_learn(traces, y, max_size=30, deadline=time.perf_counter() + 10, seeds=[seed])
+    assert plain.errors > 0
+    assert seeded.errors == 0 and seeded.formula == Or(seed, parse("X X e")), str(seeded.formula)
+    assert equivalent(seeded.formula, mission).equal
+
+
+def test_the_learner_seeds_the_general_search_with_its_patterns():
+    from nwnlib.ltl.learn import learn
+
+    mission, traces, y = _seeded_instance()
+    r = learn(traces, y, budget=20, validation=0)
+    assert r.consistent and r.choice == "general", r.notes
+    assert equivalent(r.formula, mission).equal, str(r.formula)
+
+
 def test_deadline_is_kept():
     traces, y = random_instance(300, 40, seed=1)
     t0 = time.perf_counter()

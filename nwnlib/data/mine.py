@@ -181,7 +181,7 @@ def mine_traces(path: str | os.PathLike, test: str | os.PathLike | None = None,
     ...                        ' "negative_traces": [{"a": [0, 1], "b": [1, 0]}]}')
     >>> r = mine_traces(f, params=LearnParams(budget=1, validation=0))
     >>> str(r.learned.formula), r.learned.consistent, r.env
-    ('F(a & F b)', True, None)
+    ('!b U a', True, None)
     """
     from .benchmark_traces import read_traces
 

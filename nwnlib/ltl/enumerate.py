@@ -44,7 +44,13 @@ a threshold, then Boolean set cover), vectorised with numpy on the CPU:
   node), the smallest part that finishes the cover, or the 4 that cover most and then the
   smallest that finishes. The smallest combination found (within ``max_size``) is the answer
   unless the beam then finds a smaller formula. A full enumeration needs no such step: it holds
-  every formula of size <= ``max_size`` up to its truth vector.
+  every formula of size <= ``max_size`` up to its truth vector. ``seeds`` (the pattern search's
+  formulas, when :func:`nwnlib.ltl.learn.learn` calls it) join the kept formulas as parts of
+  these combinations, tried after each full size up to 5 and at the end too: a chain of 11
+  nodes, beyond the sizes enumerated, may be the part that finishes a cover (``F(a & F(b &
+  F(c & F d))) | X X e``). A combination found so, while the sizes are still enumerated in
+  full, ends the search where they stop (no smaller single formula up to the last full size;
+  the beam is not run for a smaller one: ``complete`` false).
 * **Long inputs** (over 4096 positions): the search runs on a sample of the traces (every k-th
   of each label) and each formula it accepts is checked on all of them; after 8 failures it
   starts again with the misclassified traces added (as many again as the sample, at most).
@@ -108,6 +114,7 @@ _BLOCK = 1 << 21                            # elements (positions x candidates) 
 _MAX_BYTES = 1 << 30                        # memory for kept truth vectors
 _SAMPLE = 4096                              # positions learned on before verifying on all
 _WORK = 4e8                                 # candidates x positions a size may cost in full
+_SEEDED = 5                                 # sizes after which seeds are combined at once
 _ONES = np.uint64(2**64 - 1)
 _K1, _K2 = np.uint64(0xBF58476D1CE4E5B9), np.uint64(0x94D049BB133111EB)
 
@@ -243,8 +250,9 @@ class _Runs:
 
 class _Search:
     def __init__(self, runs: _Runs, bound: int, deadline: float, cap: int, beam: int,
-                 max_size: int, props: list[str], verify=None):
+                 max_size: int, props: list[str], verify=None, seeds: Sequence[Formula] = ()):
         self.r, self.bound, self.deadline, self.beam = runs, bound, deadline, beam
+        self.seeds = [f for f in seeds if size(f) <= max_size - 2]   # parts of combinations
         self.cap, self.max_size, self.props = cap, max_size, props
         self.verify = verify            # formula -> the traces of the whole set it misclassifies
         self.fails, self.cex, self.restart = 0, set(), False
@@ -454,6 +462,12 @@ class _Search:
                 self.cut = True
                 break
             total, combos = self.work(s)
+            if not self.truncated and total > budget and self.beam and self.combo is not None:
+                self.notes.append(f"size {s} would cost over {budget} candidates: the Boolean "
+                                  "combination found stands (no smaller formula up to size "
+                                  f"{s - 1})")
+                self.cut = True
+                break
             if not self.truncated and total > budget and self.beam:
                 self.truncated = True
                 self.notes.append(f"size {s} would cost over {budget} candidates: sizes >= {s} "
@@ -488,7 +502,10 @@ class _Search:
             if self.truncated and not tried:
                 tried = True
                 self.combine()
-        if self.found is None and self.truncated and not self.late() and not self.restart:
+            elif self.seeds and not self.truncated and s <= _SEEDED:
+                self.combine()          # the seeds with the small formulas, early
+        if self.found is None and (self.truncated or self.seeds) and not self.late() \
+                and not self.restart:
             self.combine()
         if self.truncated or self.late_cut:
             self.cut = True
@@ -501,10 +518,13 @@ class _Search:
         set cover with an exact last step); the smallest found becomes ``combo`` and lowers
         ``max_size`` below its size."""
         r = self.r
-        if self.late() or len(self.sizes) < 2:
+        if self.late() or len(self.sizes) + len(self.seeds) < 2:
             return
-        v = r.verdicts(self.rows).astype(bool)                                        # (K, N)
-        sizes = np.array(self.sizes)
+        rows = self.rows                  # the kept formulas, then the seeds (here K, K+1, ...)
+        if self.seeds:
+            rows = np.concatenate([rows] + [_packed(f, r) for f in self.seeds])      # (K+S, Wp)
+        v = r.verdicts(rows).astype(bool)                                             # (K+S, N)
+        sizes = np.array(self.sizes + [size(f) for f in self.seeds], dtype=np.int64)
         found: list[tuple[int, int, list[int]]] = []
         for op in (_AND, _OR):
             # AND: a part's "bad" traces are the label-0 ones it rejects (in the union: at most
@@ -546,6 +566,8 @@ class _Search:
                     if len(done):
                         c = done[np.argmin(tot3[done])]
                         found.append((int(tot3[c]), op, [int(ok[a]), int(ok[b]), int(ok[c])]))
+        k = len(self.sizes)           # seeds by -1 - j: kept ids grow past K later
+        found = [(t, op, [i if i < k else k - 1 - i for i in parts]) for t, op, parts in found]
         for best in sorted(found, key=lambda f: f[0]):     # the first of the smallest
             if self.combo is not None and best[0] >= self.combo[0] or self.restart:
                 break
@@ -556,6 +578,8 @@ class _Search:
     # -- formulas --------------------------------------------------------------------------
     def formula(self, op: int, left, right, props: list[str]) -> Formula:
         def build(i: int) -> Formula:
+            if i < 0:                             # seed -1 - j (only in Boolean combinations)
+                return self.seeds[-1 - i]
             return self.formula(self.op[i], *self.kid[i], props)
 
         if op == _PROP:
@@ -585,7 +609,7 @@ def _prefix(na: int, nb: int, budget: float) -> tuple[int, int]:
 def enumerate_learn(traces: Sequence[Sequence[Collection[str]]], labels: Sequence[int], *,
                     max_size: int = 9, max_error: float = 0.0, deadline: float | None = None,
                     max_candidates: int = 200_000, props: Sequence[str] | None = None,
-                    beam: int = 2000) -> EnumResult:
+                    beam: int = 2000, seeds: Sequence[Formula] = ()) -> EnumResult:
     """The smallest LTLf formula that label-0 traces satisfy and label-1 traces violate, up to
     ``floor(max_error * n)`` errors, by enumeration by size (see the module docstring); if none
     is found within ``max_size``, the deadline and the caps, the fewest-errors formula seen.
@@ -595,7 +619,8 @@ def enumerate_learn(traces: Sequence[Sequence[Collection[str]]], labels: Sequenc
     ``deadline``: an absolute ``time.perf_counter()``, checked in every loop. ``props``: the
     propositions to build from (default: those the traces show). ``errors`` in the result is
     counted on all traces, from the formula's own truth vector; ``candidates`` is the number
-    of distinct formulas kept.
+    of distinct formulas kept. ``seeds``: formulas found elsewhere (the pattern search's), which
+    the Boolean combinations may use as parts beside the enumerated ones.
 
     >>> r = enumerate_learn([[{"a"}, {"b"}], [{"b"}, {"b"}], [{"b"}, {"a"}], [{"a"}]], [0, 0, 1, 1])
     >>> str(r.formula), r.errors
@@ -632,7 +657,7 @@ def enumerate_learn(traces: Sequence[Sequence[Collection[str]]], labels: Sequenc
         runs = full if whole else _Runs([letters[i] for i in sub], props, y[sub])
         cap = min(max_candidates, max(1, _MAX_BYTES // runs.wp))
         search = _Search(runs, bound, math.inf if deadline is None else deadline, cap, beam,
-                         max_size, props, None if whole else verify)
+                         max_size, props, None if whole else verify, seeds)
         search.run()
         if not search.restart or search.late_cut:
             break

@@ -3,10 +3,12 @@ spurious runs violate (issue "Learn the mission"; paper §V asks for interpretab
 
 Input: observation traces (sequences of sets of propositions, the letters the monitor reads)
 and labels (0 normal: the formula must hold; 1 spurious: it must not). Output: a formula over
-the patterns of :mod:`nwnlib.ltl.patterns` — ordered visits ``F(a1 & F(a2 & ...))`` whose atoms
-are conjunctions of up to ``max_conj`` propositions, avoidance ``G !a``, guards ``G(a -> b)``
-and responses ``G(a -> F b)`` — combined by ``&`` and, where one conjunction cannot separate
-the runs, clauses of two patterns joined by ``|``.
+the registered pattern families of :mod:`nwnlib.ltl.patterns` — ordered visits
+``F(a1 & F(a2 & ...))`` whose atoms are conjunctions of up to ``max_conj`` propositions,
+avoidance ``G !a``, guards ``G(a -> b)``, responses ``G(a -> F b)``, precedences ``!b U a``,
+repeated visits ``F(a & F(!a & F a))`` — combined by ``&`` and, where one conjunction cannot
+separate the runs, clauses of two patterns joined by ``|`` (alternatives of sequences
+``F(a & F b) | F(c & F d)`` among them).
 
 The search, after Scarlet (Raha et al., TACAS 2022: directed formulas + Boolean set cover) and
 Bolt (Bathie et al., TACAS 2026: enumeration + beam search), with the misclassification bound
@@ -37,16 +39,18 @@ of MaxSAT-Flie (Gaglione et al., ATVA 2021):
    ``max_error`` allows (a shape no pattern expresses: positions from the start, negated atoms
    in chains, alternatives of sequences), a search over full LTLf (:mod:`nwnlib.ltl.enumerate`:
    formulas enumerated by size over their truth values at every position, then Boolean
-   combinations) runs on every run in the time the pattern search left (measured: giving it a
+   combinations, with the pattern search's most rejecting clauses as seeds among their parts)
+   runs on every run in the time the pattern search left (measured: giving it a
    fixed share instead cut the pattern search short on the authors' noisy files, for worse
    formulas, while the general search found none that fits them); its formula, re-checked by
    the exact semantics, is taken when it fits (``choice`` ``"general"``). A misfit of it is not
    taken for a misfit of the patterns (fewer training errors with noisy labels is overfitting,
    and less readable).
 5. **Choice** on a validation split (given, or ``validation`` of the training runs, stratified
-   and seeded): the fewer validation errors wins, the most specific on a tie (measured: on
-   fresh generated runs of the paper's six mission cases it disagrees with the true mission
-   less often than the smallest, from 100 training runs as from 1,600). Both are reported;
+   and seeded): the fewer validation errors wins, ``prefer`` on a tie: by default the most
+   specific (measured: on fresh generated runs of the paper's six mission cases it disagrees
+   with the true mission less often than the smallest, from 100 training runs as from 1,600);
+   ``prefer="smallest"`` is the LTLf-learning benchmarks' criterion. Both are reported;
    with a held-out share, the chosen kind is then learned again from every run.
 
 The fast evaluators of the patterns score candidates; the returned formulas are scored again by
@@ -57,8 +61,8 @@ found so far (``complete`` false); a formula is always returned (``true`` at wor
 
 >>> traces = [[{"a"}, {"b"}], [{"a"}, {"c"}, {"b"}], [{"b"}, {"a"}], [{"c"}, {"b"}]]
 >>> r = learn(traces, [0, 0, 1, 1], validation=0)
->>> str(r.formula), r.train.errors, r.dfa_states
-('F(a & F b)', 0, 3)
+>>> str(r.formula), r.train.errors, r.dfa_states      # no b before a: smaller than F(a & F b)
+('!b U a', 0, 3)
 """
 
 from __future__ import annotations
@@ -210,9 +214,9 @@ def _check(traces: Sequence[Trace], labels: Sequence[int], what: str) -> np.ndar
 
 
 def _fit(fit_t: list, fit_y: np.ndarray, vt: list, vy: np.ndarray, props: list[str],
-         p: LearnParams, deadline: float) -> tuple[Candidate, Candidate, Search, int]:
-    """The smallest and the most specific formulas of the fitted runs (steps 1-3); each phase
-    gets a share of the time left."""
+         p: LearnParams, deadline: float) -> tuple[Candidate, Candidate, Search, list[Item]]:
+    """The smallest and the most specific formulas of the fitted runs (steps 1-3), the search
+    and the cover's pool of candidates; each phase gets a share of the time left."""
     pos = Traces.of([t for t, v in zip(fit_t, fit_y, strict=True) if v == 0], props)
     neg = Traces.of([t for t, v in zip(fit_t, fit_y, strict=True) if v == 1], props)
     s = Search(pos, neg, p, deadline, int(math.floor(p.max_error * len(fit_y) + 1e-9)))
@@ -254,7 +258,7 @@ def _fit(fit_t: list, fit_y: np.ndarray, vt: list, vy: np.ndarray, props: list[s
             raise AssertionError(f"pattern evaluation and monitor disagree on {f}")
         return c
 
-    return candidate(chosen), candidate(most), s, len(items)
+    return candidate(chosen), candidate(most), s, items
 
 
 def learn(traces: Sequence[Trace], labels: Sequence[int], params: LearnParams | None = None,
@@ -288,16 +292,18 @@ def learn(traces: Sequence[Trace], labels: Sequence[int], params: LearnParams | 
     all_y = np.concatenate([fit_y, vy]).astype(np.int64)
     props = sorted(set().union(*(set().union(*t) for t in everything if t)), key=_natural_key)
     deadline = t0 + p.budget   # what the patterns leave is the general search's, if needed
-    small, spec, s, n_items = _fit(fit_t, fit_y, vt, vy, props, p, deadline)
-    choice = "specific"
-    if small.validation is not None and small.validation.errors < spec.validation.errors:
-        choice = "smallest"
+    small, spec, s, items = _fit(fit_t, fit_y, vt, vy, props, p, deadline)
+    seeds = items + s.partial      # the pool and the clauses' parts: the general search's seeds
+    choice = p.prefer   # on a tie (or with no validation runs)
+    if small.validation is not None and small.validation.errors != spec.validation.errors:
+        choice = "smallest" if small.validation.errors < spec.validation.errors else "specific"
     n_fit, n_val, notes, complete = len(fit_t), len(vt), list(s.notes), not s.timed_out
     if refit and share and len(vt) and complete:
         # the choice made, learn the same kind again from every run (it keeps the counts it
         # had on the validation runs while they were held out)
-        rs, rp, s2, n_items = _fit(everything, all_y, [], np.zeros(0, dtype=np.int64), props, p,
-                                   deadline)
+        rs, rp, s2, items = _fit(everything, all_y, [], np.zeros(0, dtype=np.int64), props, p,
+                                 deadline)
+        seeds = items + s2.partial
         if not s2.timed_out:
             small = replace(rs, validation=small.validation)
             spec = replace(rp, validation=spec.validation)
@@ -311,7 +317,7 @@ def learn(traces: Sequence[Trace], labels: Sequence[int], params: LearnParams | 
     if train.errors > allowed and time.perf_counter() < t0 + p.budget:
         # the patterns do not fit: the general LTLf search, on every run, in the time left
         e = enumerate_learn(everything, all_y, max_size=p.max_size, max_error=p.max_error,
-                            deadline=t0 + p.budget)
+                            deadline=t0 + p.budget, seeds=_seeds(seeds))
         exact = confusion(e.formula, everything, all_y) if e.formula is not None else None
         if exact is not None and exact.errors <= allowed:   # re-checked, not the search's own
             notes.append(f"the patterns misclassify {train.errors} training runs; the general "
@@ -326,4 +332,14 @@ def learn(traces: Sequence[Trace], labels: Sequence[int], params: LearnParams | 
     return Learned(formula, size_, choice, small, spec, train,
                    dfa_states(formula, deadline=t0 + p.budget + max(0.05 * p.budget, 0.5)),
                    time.perf_counter() - t0, complete,
-                   n_items, n_fit, n_val, tuple(notes), allowed)
+                   len(items), n_fit, n_val, tuple(notes), allowed)
+
+
+#: the pattern search's clauses the general search may combine (the most rejecting first)
+SEEDS = 256
+
+
+def _seeds(items: list[Item]) -> list[Formula]:
+    """The formulas of the pattern search's :data:`SEEDS` most rejecting, smallest clauses."""
+    best = sorted(items, key=lambda it: (-it.negrej.bit_count(), it.size))[:SEEDS]
+    return [conjunction([it.clause]) for it in best]

@@ -17,17 +17,17 @@ rejects and the spurious runs it rejects.
 
 from __future__ import annotations
 
-import itertools
 import math
 import time
-from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from . import shapes  # noqa: F401  (registers the mission shapes after the first families)
 from .automaton import _natural_key
 from .cover import Item, bits, cost, flags, greedy
-from .patterns import Chain, Guard, Never, Pattern, Response, Traces, Until, atoms_of
+from .families import Chain, Guard, Never
+from .patterns import FAMILIES, Pattern, Traces, atom_key, atoms_of
 
 __all__ = ["LearnParams", "Search", "atoms", "chains", "clauses", "min_gain", "others", "specific"]
 
@@ -45,7 +45,12 @@ class LearnParams:
                                 # many chains with conjunctions)
     strict: bool = False        # chains may also link by X F (an atom strictly after the last)
     until: bool = False         # ordered phases a U (b U c) of single propositions
+    precedence: bool = True     # precedence !b U a of single propositions
+    visits: bool = True         # repeated visits F(a & F(!a & F a)) of single propositions
+    factors: bool = False       # factors F(a & X(b & X c)) of single propositions
+    positions: bool = False     # positions from the start X X a, X X !a
     validation: float = 0.2     # share of the runs held out to choose (when none is given)
+    prefer: str = "specific"    # the choice on a validation tie: "specific" or "smallest"
     seed: int = 0               # the validation split's seed
 
     def __post_init__(self) -> None:
@@ -54,6 +59,8 @@ class LearnParams:
                   ("max_conj", self.max_conj >= 1, ">= 1"), ("max_chain", self.max_chain >= 1, ">= 1"),
                   ("beam", self.beam >= 1, ">= 1"),
                   ("validation", 0 <= self.validation < 1, "in [0, 1)")]
+        checks.append(("prefer", self.prefer in ("specific", "smallest"),
+                       "'specific' or 'smallest'"))
         for name, ok, want in checks:
             if not ok:
                 raise ValueError(f"{name}: expected {want}, got {getattr(self, name)!r}")
@@ -72,6 +79,8 @@ class Search:
     timed_out: bool = False                       # some phase was cut by its time share
     notes: list[str] = field(default_factory=list)
     stop: float = math.inf                        # the current phase's end
+    partial: list = field(default_factory=list)   # the clauses' parts (Items), seeds of the
+                                                  # general search
 
     def phase(self, share: float) -> None:
         """Start a phase that may use ``share`` of the time left."""
@@ -92,31 +101,23 @@ class Search:
 
 def atoms(s: Search) -> list:
     """Atoms that hold somewhere in all but at most E normal runs, in a stable order."""
-    letters = set(np.unique(s.pos.codes).tolist())
-    props = s.pos.props
-    sets = [frozenset(p for i, p in enumerate(props) if c >> i & 1) for c in letters]
     out = []
-    for a in sorted(atoms_of(sets, s.params.max_conj), key=_atom_order):
+    for a in sorted(atoms_of(s.pos.letters(), s.params.max_conj), key=atom_key):
         if int((~s.pos.any_per_trace(s.pos.holds_at(a))).sum()) <= s.errors:
             out.append(a)
     return out
 
 
-def _atom_order(a) -> tuple:
-    return (len(a), [_natural_key(p) for p in sorted(a, key=_natural_key)])
-
-
-def _chain_size(widths: Sequence[int]) -> int:
-    """Nodes of ``F(a1 & F(a2 & ... F ak))`` with atoms of these widths (``size`` without
-    building the formula): an F and 2w - 1 atom nodes per atom, an & between consecutive ones."""
-    return sum(2 * w for w in widths) + len(widths) - 1
+#: positions scored at once by :func:`chains` (a block of chains times its steps and runs)
+_BLOCK = 1 << 22
 
 
 def chains(s: Search, pool: list) -> list[Item]:
     """Chains with support, breadth-first by length with a beam (step 1 of
     :mod:`nwnlib.ltl.learn`), over the atoms of ``pool``; with ``params.strict`` also the
     strict links ``X F``. A step is an atom index ``j < A`` (linked by ``F``) or ``A + j``
-    (linked by ``X F``)."""
+    (linked by ``X F``). Each length is scored for all chains of the level at once, in blocks
+    of at most ``_BLOCK`` positions (bounded memory), and ranked by one ``np.lexsort``."""
     if not pool:
         return []
     P, N = s.pos, s.neg
@@ -129,7 +130,7 @@ def chains(s: Search, pool: list) -> list[Item]:
         nxt_p = np.concatenate([nxt_p, nxt_p[:, P.successor]])     # (2A, Tp + 1)
         nxt_n = np.concatenate([nxt_n, nxt_n[:, N.successor]])     # (2A, Tn + 1)
     n_steps = len(nxt_p)
-    widths = np.array([len(pool[j % n_atoms]) for j in range(n_steps)])
+    widths = np.array([len(pool[j % n_atoms]) for j in range(n_steps)])         # (S,)
     width, max_size, beam = s.params.max_conj, s.params.max_size, s.params.beam
     # sub[i, j]: an F-linked atom j after atom i is redundant (within it); X F links never are
     sub = np.zeros((n_atoms, n_steps), dtype=bool)
@@ -138,105 +139,138 @@ def chains(s: Search, pool: list) -> list[Item]:
     merge_ok[:, :n_atoms] = [[len(a | b) <= width for b in pool] for a in pool]
     first = np.arange(n_steps) < n_atoms                              # the first atom: no X
     n_starts, neg_len = N.starts, np.maximum(N.lengths, 1)
-    items: list[Item] = []
-    # a chain of the level: (step indices, positions in P (|P|,), positions in N (|N|,))
-    level = [((), P.starts.astype(np.int32), N.starts.astype(np.int32))]
-    for _length in range(s.params.max_chain):
-        scored = []
-        for idx, pp, nn in level:
+    n_pos, n_neg = len(P), len(N)
+    found: dict[bytes, tuple] = {}    # what a chain rejects -> (size, steps, positions)
+    # the level: its chains' steps (L, length), positions in P (L, |P|) and in N (L, |N|)
+    idx = np.zeros((1, 0), dtype=np.int64)
+    pp = P.starts.astype(np.int32)[None, :]
+    nn = N.starts.astype(np.int32)[None, :]
+    block = max(1, _BLOCK // max(1, n_steps * max(n_pos, n_neg, 1)))   # chains per block
+    for length in range(s.params.max_chain):
+        last = idx[:, -1] % n_atoms if length else None
+        simple_chain = (widths[idx] == 1).all(axis=1)                  # (L,)
+        parts = []   # per block: chain, step, rejected, progress, leaf
+        for b0 in range(0, len(idx), block):
             if s.late():
                 break
-            gp = nxt_p[:, pp]                                          # (S, |P|)
-            ok = (gp == tp).sum(axis=1) <= s.errors                     # (S,)
-            ok &= ~sub[idx[-1] % n_atoms] if idx else first
-            ok = np.flatnonzero(ok)
-            if not len(ok):
+            rows = slice(b0, b0 + block)
+            gp = nxt_p[:, pp[rows]]                                    # (S, c, |P|)
+            fail = (gp == tp).sum(axis=2).T                            # (c, S)
+            ok = fail <= s.errors
+            ok &= ~sub[last[rows]] if length else first[None, :]
+            ch, st = np.nonzero(ok)                                    # (k,) each
+            if not len(ch):
                 continue
-            gn = nxt_n[ok][:, nn]                                      # (k, |N|)
-            rej = (gn == tn)                                           # (k, |N|)
+            gn = nxt_n[st[:, None], nn[rows][ch]]                      # (k, |N|)
+            rej = gn == tn                                             # (k, |N|)
             # ranked by spurious runs rejected less normal runs rejected (with max_error > 0)
-            rejected = rej.sum(axis=1) - (gp[ok] == tp).sum(axis=1)    # (k,)
+            rejected = rej.sum(axis=1) - fail[ch, st]                  # (k,)
             progress = np.where(rej, 0.0, (gn - n_starts) / neg_len).sum(axis=1)   # (k,)
             # the atom holds where the last one matched, in every normal run: the chain is
             # kept as a pattern but grown only through the merged atom (smaller, rejects more),
             # so simultaneous atoms do not alternate forever
-            if idx:
-                leaf = (gp[ok] == pp).all(axis=1) & merge_ok[idx[-1] % n_atoms, ok]
+            if length:
+                leaf = (gp[st, ch] == pp[rows][ch]).all(axis=1)
+                leaf &= merge_ok[last[rows][ch], st]
             else:
-                leaf = np.zeros(len(ok), dtype=bool)
-            simple = not idx or all(widths[i] == 1 for i in idx)
-            for row, a in enumerate(ok.tolist()):
-                scored.append((-int(rejected[row]), -float(progress[row]), idx + (a,),
-                               simple and widths[a] == 1, bool(leaf[row]), gp[a], gn[row]))
-        if not scored:
+                leaf = np.zeros(len(ch), dtype=bool)
+            parts.append((b0 + ch, st, rejected, progress, leaf))
+        if not parts:
             break
-        scored.sort(key=lambda x: x[:3])
+        ch, st, rejected, progress, leaf = (np.concatenate(x) for x in zip(*parts, strict=True))
+        # by (-rejected, -progress, steps): the steps compared as (the parent chain's rank in
+        # the order of the level's step tuples, the new step)
+        rank = np.empty(len(idx), dtype=np.int64)                       # (L,)
+        rank[np.lexsort(idx.T[::-1]) if length else np.arange(len(idx))] = np.arange(len(idx))
+        order = np.lexsort((st, rank[ch], -progress, -rejected))
+        steps = np.concatenate([idx[ch], st[:, None]], axis=1)          # (k, length + 1)
         # two beams: chains of single propositions (the common shape of a mission) and the rest
-        kept = [x for x in scored if x[3]][:beam] + [x for x in scored if not x[3]][:beam // 4]
-        level = [(x[2], x[5], x[6]) for x in kept if not x[4]]
-        for x in kept:
-            size_ = _chain_size([widths[i] for i in x[2]]) + sum(i >= n_atoms for i in x[2])
-            if x[6].max(initial=0) == tn and size_ <= max_size:   # rejects some spurious run
-                chain = Chain(tuple(pool[i % n_atoms] for i in x[2]),
-                              tuple(i >= n_atoms for i in x[2]) if strict else ())
-                items.append(Item((chain,), size_, bits(x[5] == tp), bits(x[6] == tn)))
-        if s.late():
+        simple = (simple_chain[ch] & (widths[st] == 1))[order]
+        kept = np.concatenate([order[simple][:beam], order[~simple][:beam // 4]])
+        k_steps, k_ch, k_st = steps[kept], ch[kept], st[kept]
+        k_pp = nxt_p[k_st[:, None], pp[k_ch]]                          # (K, |P|)
+        k_nn = nxt_n[k_st[:, None], nn[k_ch]]                          # (K, |N|)
+        # nodes of F(a1 & F(a2 & ... F ak)): an F and 2w - 1 atom nodes per atom, an & between
+        # consecutive ones, an X per strict link
+        sizes = 2 * widths[k_steps].sum(axis=1) + length + (k_steps >= n_atoms).sum(axis=1)
+        hit = np.flatnonzero((k_nn.max(axis=1, initial=0) == tn) & (sizes <= max_size))
+        # a chain rejecting a spurious run becomes an item; of chains rejecting the same runs,
+        # the first of the smallest stays (what cover.prune would keep, without building the rest)
+        packed = np.concatenate([np.packbits(k_pp[hit] == tp, axis=1, bitorder="little"),
+                                 np.packbits(k_nn[hit] == tn, axis=1, bitorder="little")], axis=1)
+        if len(hit):
+            rows, first, group = np.unique(packed, axis=0, return_index=True, return_inverse=True)
+            group = group.reshape(-1)
+            by = np.lexsort((np.arange(len(hit)), sizes[hit], group))   # group, size, order
+            best = by[np.r_[True, group[by][1:] != group[by][:-1]]]     # (G,) per group
+            for g in np.argsort(first, kind="stable").tolist():         # in order of appearance
+                key, r = rows[g].tobytes(), int(hit[best[g]])
+                if key in found and found[key][0] <= sizes[r]:
+                    continue
+                found[key] = (int(sizes[r]), k_steps[r], k_pp[r], k_nn[r])
+        grow = ~leaf[kept]
+        idx, pp, nn = k_steps[grow], k_pp[grow], k_nn[grow]
+        if s.late() or not len(idx):
             break
+    items = []
+    for size_, row, gp, gn in found.values():
+        row = row.tolist()
+        chain = Chain(tuple(pool[i % n_atoms] for i in row),
+                      tuple(i >= n_atoms for i in row) if strict else ())
+        items.append(Item((chain,), size_, bits(gp == tp), bits(gn == tn)))
     return items
 
 
-def _letters(t: Traces) -> set[frozenset[str]]:
-    """The distinct letters of ``t``."""
-    return {frozenset(p for i, p in enumerate(t.props) if c >> i & 1)
-            for c in np.unique(t.codes).tolist()}
+def searched(params: LearnParams) -> list:
+    """The registered families (:data:`~nwnlib.ltl.patterns.FAMILIES`) whose candidates
+    :func:`others` scores under ``params``: not grown by :func:`chains`, and switched on."""
+    return [f for f in FAMILIES.values()
+            if not f.grown and (f.option is None or getattr(params, f.option))]
 
 
 def others(s: Search) -> list[Item]:
-    """Avoidances, guards, responses (and, with ``params.until``, phases) that at most E normal
+    """The candidates of every searched family (:func:`searched`: avoidances, guards,
+    responses, and, as switched on, phases, precedences, repeated visits) that at most E normal
     runs violate and that reject some spurious run."""
-    P, N = s.pos, s.neg
-    props = P.props
-    out: list[Pattern] = [Never(a) for a in sorted(atoms_of(_letters(N), s.params.max_conj),
-                                                    key=_atom_order)]
-    seen_pos = sorted(atoms_of(_letters(P), 2), key=_atom_order)
-    for a in seen_pos:
-        for b in props:
-            if b not in a:
-                out.append(Guard(a, b))
-    seen = sorted(atoms_of(_letters(P) | _letters(N), 2), key=_atom_order)
-    for a in sorted(props, key=_natural_key):
-        for b in seen:
-            if a not in b:
-                out.append(Response(frozenset([a]), b))
-    if s.params.until:   # ordered phases over single propositions, up to three
-        singles = [frozenset([q]) for q in sorted(props, key=_natural_key)]
-        for k in (1, 2, 3):
-            out += [Until(c) for c in itertools.product(singles, repeat=k)
-                    if all(a != b for a, b in zip(c, c[1:], strict=False))]
     items = []
-    for p in out:
-        if s.late():
-            break
-        it = s.item(p)
-        if it.negrej and it.posfail.bit_count() <= s.errors and it.size <= s.params.max_size:
-            items.append(it)
+    for fam in searched(s.params):
+        for p in fam.cls.candidates(s.pos, s.neg, s.params.max_conj, s.errors):
+            if s.late():
+                return items
+            it = s.item(p)
+            if it.negrej and it.posfail.bit_count() <= s.errors and it.size <= s.params.max_size:
+                items.append(it)
     return items
 
 
+#: the beam and the longest chain of the partial chains that alternatives are made of
+ALT_BEAM, ALT_CHAIN = 200, 4
+
+
 def clauses(s: Search, pool: list, units: list[Item]) -> list[Item]:
-    """Two-pattern clauses ``p | q``: patterns holding on part of the normal runs whose union
-    holds on all but E of them, rejecting the spurious runs both reject."""
+    """Two-pattern clauses ``p | q``: patterns holding on part of the normal runs (``F a``,
+    ``G !a``, the units, and chains of up to ``ALT_CHAIN`` atoms: alternatives of sequences)
+    whose union holds on all but E of them, rejecting the spurious runs both reject."""
     loose = replace(s, errors=len(s.pos))     # any support
     pats: list[Item] = []
-    for a in sorted(atoms_of(_letters(s.pos) | _letters(s.neg), min(2, s.params.max_conj)),
-                    key=_atom_order):
+    for a in sorted(atoms_of(s.pos.letters() | s.neg.letters(), min(2, s.params.max_conj)),
+                    key=atom_key):
         for p in (Never(a), Chain((a,))):
             it = loose.item(p)
             if it.negrej and it.posfail != (1 << len(s.pos)) - 1:
                 pats.append(it)
     pats += [u for u in units if u.posfail]
+    # alternatives of sequences, F(a & F b) | F(c & F d): chains that hold on part of the
+    # normal runs (at least one), from a smaller beam; the pairs below join them
+    alt = replace(s, errors=len(s.pos) - 1,
+                  params=replace(s.params, beam=ALT_BEAM, max_chain=min(ALT_CHAIN, s.params.max_chain)))
+    pats += [it for it in chains(alt, atoms(alt)) if it.posfail and it.size > 2]
+    # and every searched family's candidates that hold on part of the normal runs
+    pats += [it for it in others(alt) if it.posfail]
+    s.timed_out |= alt.timed_out
     pats.sort(key=lambda it: (-it.negrej.bit_count(), it.size))
     pats = pats[:300]
+    s.partial = pats
     out = []
     for i, p in enumerate(pats):
         if s.late():
