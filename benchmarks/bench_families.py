@@ -51,6 +51,7 @@ from ltlf_families import FAMILIES, GRID_LENGTHS, GRID_TRACES, Instance, instanc
 
 from nwnlib import ltl  # noqa: E402
 from nwnlib.data.benchmark_traces import write_traces  # noqa: E402
+from nwnlib.ltl import patterns  # noqa: E402
 from nwnlib.ltl.learn import LearnParams, confusion, learn  # noqa: E402
 from nwnlib.ltl.patterns import size  # noqa: E402
 
@@ -86,8 +87,9 @@ def _error(exc: BaseException) -> Run:
 #: positions from the start) and the smallest formula on a validation tie (the benchmarks'
 #: criterion); otherwise nwn mine's defaults (20 % held out to choose, then a refit). The same as
 #: ``nwn mine --traces FILE.json`` with :data:`OURS_FLAGS`.
-OURS = {"strict": True, "until": True, "factors": True, "positions": True, "prefer": "smallest"}
-OURS_FLAGS = ["--strict", "--until", "--factors", "--positions", "--prefer", "smallest"]
+OURS = {"strict": True} | {f.option: True for f in patterns.FAMILIES.values() if f.option} \
+    | {"prefer": "smallest"}
+OURS_FLAGS = [f"--{k}" if v is True else f"--{k}={v}" for k, v in OURS.items()]
 
 
 def _ours(budget: float) -> LearnParams:

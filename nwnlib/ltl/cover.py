@@ -27,7 +27,18 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["Item", "bits", "cost", "errors", "exact", "flags", "greedy", "prune", "redundant"]
+__all__ = ["Item", "allowed_errors", "bits", "cost", "errors", "exact", "flags", "greedy", "prune",
+           "redundant"]
+
+
+def allowed_errors(max_error: float, n: int) -> int:
+    """The error budget of ``n`` labelled runs: ``floor(max_error * n)``, with a tolerance for
+    the float product (0.29 * 100 is 28.999999999999996 in floating point: 29 errors).
+
+    >>> allowed_errors(0.29, 100), allowed_errors(0.0, 500), allowed_errors(0.08, 99)
+    (29, 0, 7)
+    """
+    return int(math.floor(max_error * n + 1e-9))
 
 
 def bits(mask: np.ndarray) -> int:

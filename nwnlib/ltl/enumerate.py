@@ -80,6 +80,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .automaton import _natural_key
+from .cover import allowed_errors
 from .patterns import size
 from .semantics import check_trace
 from .syntax import (
@@ -253,6 +254,7 @@ class _Search:
                  max_size: int, props: list[str], verify=None, seeds: Sequence[Formula] = ()):
         self.r, self.bound, self.deadline, self.beam = runs, bound, deadline, beam
         self.seeds = [f for f in seeds if size(f) <= max_size - 2]   # parts of combinations
+        self.seed_rows: np.ndarray | None = None     # their truth vectors, at the first combine
         self.cap, self.max_size, self.props = cap, max_size, props
         self.verify = verify            # formula -> the traces of the whole set it misclassifies
         self.fails, self.cex, self.restart = 0, set(), False
@@ -522,7 +524,9 @@ class _Search:
             return
         rows = self.rows                  # the kept formulas, then the seeds (here K, K+1, ...)
         if self.seeds:
-            rows = np.concatenate([rows] + [_packed(f, r) for f in self.seeds])      # (K+S, Wp)
+            if self.seed_rows is None:
+                self.seed_rows = np.concatenate([_packed(f, r) for f in self.seeds])  # (S, Wp)
+            rows = np.concatenate([rows, self.seed_rows])                            # (K+S, Wp)
         v = r.verdicts(rows).astype(bool)                                             # (K+S, N)
         sizes = np.array(self.sizes + [size(f) for f in self.seeds], dtype=np.int64)
         found: list[tuple[int, int, list[int]]] = []
@@ -641,7 +645,7 @@ def enumerate_learn(traces: Sequence[Sequence[Collection[str]]], labels: Sequenc
         props = sorted(set().union(*(w for t in letters for w in t)), key=_natural_key)
     props = list(props)
     full = _Runs(letters, props, y)
-    bound = int(math.floor(max_error * len(y) + 1e-9))
+    bound = allowed_errors(max_error, len(y))
 
     def verify(f: Formula) -> np.ndarray:
         return np.flatnonzero(full.verdicts(_packed(f, full))[0] != (y == 0))

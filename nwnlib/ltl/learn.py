@@ -67,7 +67,6 @@ found so far (``complete`` false); a formula is always returned (``true`` at wor
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Collection, Sequence
 from dataclasses import dataclass, replace
@@ -219,7 +218,7 @@ def _fit(fit_t: list, fit_y: np.ndarray, vt: list, vy: np.ndarray, props: list[s
     and the cover's pool of candidates; each phase gets a share of the time left."""
     pos = Traces.of([t for t, v in zip(fit_t, fit_y, strict=True) if v == 0], props)
     neg = Traces.of([t for t, v in zip(fit_t, fit_y, strict=True) if v == 1], props)
-    s = Search(pos, neg, p, deadline, int(math.floor(p.max_error * len(fit_y) + 1e-9)))
+    s = Search(pos, neg, p, deadline, cover.allowed_errors(p.max_error, len(fit_y)))
     n_neg = len(neg)
     s.phase(0.5)
     pool_atoms = atoms(s)
@@ -313,7 +312,7 @@ def learn(traces: Sequence[Trace], labels: Sequence[int], params: LearnParams | 
             notes.append("the budget ended the refit: the formulas of the held-out fit are kept")
     pick = small if choice == "smallest" else spec
     formula, size_, train = pick.formula, pick.size, confusion(pick.formula, everything, all_y)
-    allowed = math.floor(p.max_error * train.n + 1e-9)
+    allowed = cover.allowed_errors(p.max_error, train.n)
     if train.errors > allowed and time.perf_counter() < t0 + p.budget:
         # the patterns do not fit: the general LTLf search, on every run, in the time left
         e = enumerate_learn(everything, all_y, max_size=p.max_size, max_error=p.max_error,

@@ -174,7 +174,7 @@ class Factor(Pattern):
         return ok
 
     def holds(self, traces: Traces) -> np.ndarray:
-        return traces.any_per_trace(self.at(traces)) if traces.n_positions else np.zeros(len(traces), bool)
+        return traces.any_per_trace(self.at(traces))
 
     def __repr__(self) -> str:
         return f"Factor({', '.join(show_atom(a) for a in self.atoms)})"
@@ -227,8 +227,8 @@ class Position(Pattern):
 
     def holds(self, traces: Traces) -> np.ndarray:
         ok = traces.lengths > self.index                                # (B,)
-        at = np.minimum(traces.starts + self.index, max(traces.n_positions - 1, 0))
-        h = traces.holds_at(self.atom)[at] if traces.n_positions else np.zeros(len(traces), bool)
+        at = np.minimum(traces.starts + self.index, max(traces.n_positions - 1, 0))   # (B,)
+        h = traces.holds_at(self.atom)[at]                                            # (B,)
         return ok & (~h if self.negated else h)
 
     def __repr__(self) -> str:
