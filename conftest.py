@@ -7,6 +7,7 @@ import os
 import shutil
 import tempfile
 
+import pytest
 from hypothesis import settings
 
 settings.register_profile("ci", deadline=None, max_examples=100, derandomize=True)
@@ -30,3 +31,17 @@ def pytest_unconfigure(config):
     while _made:
         shutil.rmtree(_made.pop(), ignore_errors=True)
         os.environ.pop("NWN_FIGURES", None)
+
+
+@pytest.fixture
+def torch_state():
+    """One thread while a test runs, and torch's thread count and deterministic mode put back
+    afterwards (``fit`` and the benchmarks set both process-wide). Modules that fit use it with
+    ``pytestmark = pytest.mark.usefixtures("torch_state")``."""
+    import torch
+
+    threads, det = torch.get_num_threads(), torch.are_deterministic_algorithms_enabled()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+    torch.use_deterministic_algorithms(det)

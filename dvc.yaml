@@ -1,25 +1,37 @@
 # The pipeline: each stage executes a numbered notebook with papermill into build/notebooks/
 # (never over the source) and writes its figures, tables and metrics under figures/ (kept in git).
 # Sizes come from params.yaml (`scale: smoke` runs the same graph at toy scale).
+# A stage's cmd is one runner call (nwnlib/experiments/notebook.py: python -m
+# nwnlib.experiments.notebook NAME [SUFFIX] -p KEY VALUE ... into build/notebooks/NAME[_SUFFIX].ipynb).
+# A stage's deps hold every project module its notebook loads (a layer's folder, where it loads
+# most of it): tests/test_pipeline.py records them in the smoke graph and fails on one missing.
 stages:
   model:
     cmd: >-
-      mkdir -p build/notebooks &&
-      papermill -k python3 --cwd notebooks --no-progress-bar --log-output
-      notebooks/01_model_mission.ipynb build/notebooks/01_model_mission.ipynb
-      -p scale ${scale} -p environment ${environment.name} -p seed ${seed}
-      -p figures_dir ../figures
+      python -m nwnlib.experiments.notebook 01_model_mission
+      -p scale ${scale} -p environment ${environment.name} -p seed ${seed} -p figures_dir ../figures
     deps:
       - notebooks/01_model_mission.ipynb
-      - nwnlib/core/env.py
-      - nwnlib/experiments/plots.py
       - nwnlib/environments/shopping_mall.yaml
-      - nwnlib/ltl
-      - nwnlib/core/petri.py
-      - nwnlib/core/nwn.py
-      - nwnlib/core/guidance.py
+      - nwnlib/__init__.py
+      - nwnlib/base
+      - nwnlib/core
+      - nwnlib/data/__init__.py
       - nwnlib/data/cases.py
+      - nwnlib/data/durations.py
+      - nwnlib/data/generate.py
+      - nwnlib/data/outputs.py
+      - nwnlib/data/trajlog.py
+      - nwnlib/detect/__init__.py
+      - nwnlib/detect/detector_params.py
+      - nwnlib/experiments/__init__.py
+      - nwnlib/experiments/config.py
+      - nwnlib/experiments/notebook.py
+      - nwnlib/experiments/plots.py
       - nwnlib/experiments/runtime.py
+      - nwnlib/lowlevel/__init__.py
+      - nwnlib/lowlevel/params.py
+      - nwnlib/ltl
     params:
       - scale
       - seed
@@ -40,20 +52,32 @@ stages:
 
   lowlevel:
     cmd: >-
-      mkdir -p build/notebooks &&
-      papermill -k python3 --cwd notebooks --no-progress-bar --log-output
-      notebooks/03_simulate_lowlevel.ipynb build/notebooks/03_simulate_lowlevel.ipynb
+      python -m nwnlib.experiments.notebook 03_simulate_lowlevel
       -p scale ${scale} -p tables_dir ../build/lowlevel -p figures_dir ../figures
     deps:
       - notebooks/03_simulate_lowlevel.ipynb
-      - nwnlib/lowlevel
-      - nwnlib/data/durations.py
-      - nwnlib/data/outputs.py
-      - nwnlib/core/env.py
       - nwnlib/environments/shopping_mall.yaml
+      - nwnlib/__init__.py
+      - nwnlib/base
+      - nwnlib/core
+      - nwnlib/data/__init__.py
+      - nwnlib/data/authors.py
+      - nwnlib/data/cases.py
+      - nwnlib/data/durations.py
+      - nwnlib/data/generate.py
+      - nwnlib/data/outputs.py
+      - nwnlib/data/trajlog.py
+      - nwnlib/detect/__init__.py
+      - nwnlib/detect/detector_params.py
+      - nwnlib/experiments/__init__.py
+      - nwnlib/experiments/config.py
+      - nwnlib/experiments/notebook.py
+      - nwnlib/experiments/parallel.py
       - nwnlib/experiments/pipeline.py
       - nwnlib/experiments/plots.py
       - nwnlib/experiments/runtime.py
+      - nwnlib/lowlevel
+      - nwnlib/ltl
     params:
       - scale
       - seed
@@ -78,27 +102,35 @@ stages:
     foreach: ${cases.names}
     do:
       cmd: >-
-        mkdir -p build/notebooks &&
-        papermill -k python3 --cwd notebooks --no-progress-bar --log-output
-        notebooks/02_generate_datasets.ipynb build/notebooks/02_generate_datasets_${item}.ipynb
+        python -m nwnlib.experiments.notebook 02_generate_datasets ${item}
         -p scale ${scale} -p case ${item} -p tables_dir ../build/lowlevel
         -p datasets_dir ../build/datasets -p figures_dir ../figures
       deps:
         - notebooks/02_generate_datasets.ipynb
         - build/lowlevel
-        - nwnlib/data/generate.py
-        - nwnlib/core/nwn.py
-        - nwnlib/core/guidance.py
-        - nwnlib/core/petri.py
-        - nwnlib/ltl
-        - nwnlib/data/cases.py
-        - nwnlib/core/env.py
         - nwnlib/environments/shopping_mall.yaml
-        - nwnlib/data/trajlog.py
-        - nwnlib/data/outputs.py
+        - nwnlib/__init__.py
+        - nwnlib/base
+        - nwnlib/core
+        - nwnlib/data/__init__.py
+        - nwnlib/data/authors.py
+        - nwnlib/data/cases.py
         - nwnlib/data/durations.py
+        - nwnlib/data/generate.py
+        - nwnlib/data/outputs.py
+        - nwnlib/data/trajlog.py
+        - nwnlib/detect/__init__.py
+        - nwnlib/detect/detector_params.py
+        - nwnlib/experiments/__init__.py
+        - nwnlib/experiments/config.py
+        - nwnlib/experiments/notebook.py
+        - nwnlib/experiments/parallel.py
         - nwnlib/experiments/pipeline.py
+        - nwnlib/experiments/plots.py
         - nwnlib/experiments/runtime.py
+        - nwnlib/lowlevel/__init__.py
+        - nwnlib/lowlevel/params.py
+        - nwnlib/ltl
       params:
         - scale
         - seed
@@ -119,25 +151,35 @@ stages:
     foreach: ${cases.names}
     do:
       cmd: >-
-        mkdir -p build/notebooks &&
-        papermill -k python3 --cwd notebooks --no-progress-bar --log-output
-        notebooks/04_train_detectors.ipynb build/notebooks/04_train_detectors_${item}.ipynb
+        python -m nwnlib.experiments.notebook 04_train_detectors ${item}
         -p scale ${scale} -p case ${item} -p datasets_dir ../build/datasets
         -p models_dir ../build/models -p figures_dir ../figures
       deps:
         - notebooks/04_train_detectors.ipynb
         - build/datasets/${item}
-        - nwnlib/detect/encoding.py
-        - nwnlib/detect/model.py
-        - nwnlib/detect/train.py
+        - nwnlib/__init__.py
+        - nwnlib/base
+        - nwnlib/core
+        - nwnlib/data/__init__.py
+        - nwnlib/data/authors.py
+        - nwnlib/data/cases.py
+        - nwnlib/data/durations.py
+        - nwnlib/data/generate.py
+        - nwnlib/data/mine.py
         - nwnlib/data/outputs.py
-        - nwnlib/detect/detector_params.py
-        - nwnlib/detect/baselines.py
-        - nwnlib/ltl
+        - nwnlib/data/trajlog.py
+        - nwnlib/detect
+        - nwnlib/experiments/__init__.py
+        - nwnlib/experiments/config.py
+        - nwnlib/experiments/notebook.py
+        - nwnlib/experiments/parallel.py
         - nwnlib/experiments/pipeline.py
-        - nwnlib/experiments/report.py
         - nwnlib/experiments/plots.py
+        - nwnlib/experiments/report.py
         - nwnlib/experiments/runtime.py
+        - nwnlib/lowlevel/__init__.py
+        - nwnlib/lowlevel/params.py
+        - nwnlib/ltl
       params:
         - scale
         - seed
@@ -164,21 +206,38 @@ stages:
     foreach: ${ablation.configs}
     do:
       cmd: >-
-        mkdir -p build/notebooks &&
-        papermill -k python3 --cwd notebooks --no-progress-bar --log-output
-        notebooks/05_ablate_embeddings.ipynb build/notebooks/05_ablate_embeddings_${item}.ipynb
+        python -m nwnlib.experiments.notebook 05_ablate_embeddings ${item}
         -p scale ${scale} -p run ${item} -p datasets_dir ../build/datasets -p figures_dir ../figures
       deps:
         - notebooks/05_ablate_embeddings.ipynb
         - build/datasets/${ablation.case}
         - figures/metrics/train_${ablation.case}.json
+        - nwnlib/__init__.py
+        - nwnlib/base
+        - nwnlib/core
+        - nwnlib/data/__init__.py
+        - nwnlib/data/authors.py
+        - nwnlib/data/cases.py
+        - nwnlib/data/durations.py
+        - nwnlib/data/generate.py
+        - nwnlib/data/outputs.py
+        - nwnlib/data/trajlog.py
+        - nwnlib/detect/__init__.py
+        - nwnlib/detect/detector_params.py
         - nwnlib/detect/encoding.py
         - nwnlib/detect/model.py
+        - nwnlib/detect/progress.py
         - nwnlib/detect/train.py
-        - nwnlib/data/outputs.py
-        - nwnlib/detect/detector_params.py
+        - nwnlib/experiments/__init__.py
+        - nwnlib/experiments/config.py
+        - nwnlib/experiments/notebook.py
+        - nwnlib/experiments/parallel.py
         - nwnlib/experiments/pipeline.py
+        - nwnlib/experiments/report.py
         - nwnlib/experiments/runtime.py
+        - nwnlib/lowlevel/__init__.py
+        - nwnlib/lowlevel/params.py
+        - nwnlib/ltl
       params:
         - scale
         - seed
@@ -200,21 +259,39 @@ stages:
     foreach: ${ablation.layers}
     do:
       cmd: >-
-        mkdir -p build/notebooks &&
-        papermill -k python3 --cwd notebooks --no-progress-bar --log-output
-        notebooks/05_ablate_embeddings.ipynb build/notebooks/05_ablate_embeddings_layers_${item}.ipynb
-        -p scale ${scale} -p run layers_${item} -p datasets_dir ../build/datasets -p figures_dir ../figures
+        python -m nwnlib.experiments.notebook 05_ablate_embeddings layers_${item}
+        -p scale ${scale} -p run layers_${item} -p datasets_dir ../build/datasets
+        -p figures_dir ../figures
       deps:
         - notebooks/05_ablate_embeddings.ipynb
         - build/datasets/${ablation.case}
         - figures/metrics/train_${ablation.case}.json
+        - nwnlib/__init__.py
+        - nwnlib/base
+        - nwnlib/core
+        - nwnlib/data/__init__.py
+        - nwnlib/data/authors.py
+        - nwnlib/data/cases.py
+        - nwnlib/data/durations.py
+        - nwnlib/data/generate.py
+        - nwnlib/data/outputs.py
+        - nwnlib/data/trajlog.py
+        - nwnlib/detect/__init__.py
+        - nwnlib/detect/detector_params.py
         - nwnlib/detect/encoding.py
         - nwnlib/detect/model.py
+        - nwnlib/detect/progress.py
         - nwnlib/detect/train.py
-        - nwnlib/data/outputs.py
-        - nwnlib/detect/detector_params.py
+        - nwnlib/experiments/__init__.py
+        - nwnlib/experiments/config.py
+        - nwnlib/experiments/notebook.py
+        - nwnlib/experiments/parallel.py
         - nwnlib/experiments/pipeline.py
+        - nwnlib/experiments/report.py
         - nwnlib/experiments/runtime.py
+        - nwnlib/lowlevel/__init__.py
+        - nwnlib/lowlevel/params.py
+        - nwnlib/ltl
       params:
         - scale
         - seed
@@ -233,26 +310,33 @@ stages:
 
   published:
     cmd: >-
-      mkdir -p build/notebooks &&
-      papermill -k python3 --cwd notebooks --no-progress-bar --log-output
-      notebooks/06_compare_published_data.ipynb build/notebooks/06_compare_published_data.ipynb
+      python -m nwnlib.experiments.notebook 06_compare_published_data
       -p scale ${scale} -p root .. -p figures_dir ../figures
     deps:
-      - data/authors/ShoppingMall
       - notebooks/06_compare_published_data.ipynb
+      - data/authors/ShoppingMall
+      - nwnlib/__init__.py
+      - nwnlib/base
+      - nwnlib/core
+      - nwnlib/data/__init__.py
       - nwnlib/data/authors.py
-      - nwnlib/data/replay.py
-      - nwnlib/core/nwn.py
-      - nwnlib/core/guidance.py
-      - nwnlib/detect/encoding.py
-      - nwnlib/detect/model.py
-      - nwnlib/detect/train.py
+      - nwnlib/data/cases.py
+      - nwnlib/data/durations.py
+      - nwnlib/data/generate.py
       - nwnlib/data/outputs.py
-      - nwnlib/detect/detector_params.py
-      - nwnlib/experiments/pipeline.py
+      - nwnlib/data/replay.py
+      - nwnlib/data/trajlog.py
+      - nwnlib/detect
+      - nwnlib/experiments/__init__.py
+      - nwnlib/experiments/config.py
+      - nwnlib/experiments/notebook.py
       - nwnlib/experiments/parallel.py
+      - nwnlib/experiments/pipeline.py
       - nwnlib/experiments/report.py
       - nwnlib/experiments/runtime.py
+      - nwnlib/lowlevel/__init__.py
+      - nwnlib/lowlevel/params.py
+      - nwnlib/ltl
     params:
       - scale
       - seed
@@ -275,9 +359,7 @@ stages:
 
   beyond:
     cmd: >-
-      mkdir -p build/notebooks &&
-      papermill -k python3 --cwd notebooks --no-progress-bar --log-output
-      notebooks/07_go_beyond.ipynb build/notebooks/07_go_beyond.ipynb
+      python -m nwnlib.experiments.notebook 07_go_beyond
       -p scale ${scale} -p datasets_dir ../build/datasets -p models_dir ../build/models
       -p tables_dir ../build/lowlevel -p figures_dir ../figures
     deps:
@@ -304,29 +386,32 @@ stages:
       - figures/metrics/train_simultaneity.json
       - figures/metrics/train_recurrency.json
       - figures/metrics/train_low_level.json
-      - nwnlib/experiments/beyond.py
-      - nwnlib/detect/oracle.py
-      - nwnlib/data/durations.py
-      - nwnlib/data/outputs.py
-      - nwnlib/detect/conditioned.py
-      - nwnlib/detect/attribution.py
-      - nwnlib/detect/localise.py
-      - nwnlib/data/generate.py
-      - nwnlib/core/nwn.py
-      - nwnlib/core/guidance.py
-      - nwnlib/data/cases.py
-      - nwnlib/ltl
-      - nwnlib/core/env.py
       - nwnlib/environments/shopping_mall.yaml
       - nwnlib/environments/office_floor.yaml
-      - nwnlib/detect/encoding.py
-      - nwnlib/detect/model.py
-      - nwnlib/detect/train.py
-      - nwnlib/detect/detector_params.py
-      - nwnlib/experiments/pipeline.py
+      - nwnlib/__init__.py
+      - nwnlib/base
+      - nwnlib/core
+      - nwnlib/data/__init__.py
+      - nwnlib/data/authors.py
+      - nwnlib/data/cases.py
+      - nwnlib/data/durations.py
+      - nwnlib/data/generate.py
+      - nwnlib/data/mine.py
+      - nwnlib/data/outputs.py
+      - nwnlib/data/trajlog.py
+      - nwnlib/detect
+      - nwnlib/experiments/__init__.py
+      - nwnlib/experiments/beyond.py
+      - nwnlib/experiments/config.py
+      - nwnlib/experiments/notebook.py
       - nwnlib/experiments/parallel.py
+      - nwnlib/experiments/pipeline.py
       - nwnlib/experiments/plots.py
+      - nwnlib/experiments/report.py
       - nwnlib/experiments/runtime.py
+      - nwnlib/lowlevel/__init__.py
+      - nwnlib/lowlevel/params.py
+      - nwnlib/ltl
     params:
       - scale
       - seed
@@ -366,19 +451,10 @@ stages:
 
   report:
     cmd: >-
-      mkdir -p build/notebooks &&
-      papermill -k python3 --cwd notebooks --no-progress-bar --log-output
-      notebooks/08_report_tables.ipynb build/notebooks/08_report_tables.ipynb
+      python -m nwnlib.experiments.notebook 08_report_tables
       -p scale ${scale} -p figures_dir ../figures -p build_dir ../build
     deps:
       - notebooks/08_report_tables.ipynb
-      - nwnlib/experiments/report.py
-      - nwnlib/experiments/pipeline.py
-      - nwnlib/detect/train.py
-      - nwnlib/data/outputs.py
-      - nwnlib/detect/model.py
-      - nwnlib/detect/encoding.py
-      - nwnlib/detect/detector_params.py
       - build/models/forbidden_zone.pt
       - build/models/sequentiality.pt
       - build/models/mutual_exclusion.pt
@@ -407,7 +483,27 @@ stages:
       - figures/metrics/ablation_increased_heads.json
       - figures/metrics/ablation_layers_1.json
       - figures/metrics/ablation_layers_2.json
+      - nwnlib/__init__.py
+      - nwnlib/base
+      - nwnlib/core
+      - nwnlib/data/__init__.py
+      - nwnlib/data/authors.py
+      - nwnlib/data/cases.py
+      - nwnlib/data/durations.py
+      - nwnlib/data/generate.py
+      - nwnlib/data/outputs.py
+      - nwnlib/data/trajlog.py
+      - nwnlib/detect
+      - nwnlib/experiments/__init__.py
+      - nwnlib/experiments/config.py
+      - nwnlib/experiments/notebook.py
+      - nwnlib/experiments/parallel.py
+      - nwnlib/experiments/pipeline.py
+      - nwnlib/experiments/report.py
       - nwnlib/experiments/runtime.py
+      - nwnlib/lowlevel/__init__.py
+      - nwnlib/lowlevel/params.py
+      - nwnlib/ltl
     params:
       - cases.names
       - model.layers
@@ -435,27 +531,35 @@ stages:
     foreach: ${cases.names}
     do:
       cmd: >-
-        mkdir -p build/notebooks &&
-        papermill -k python3 --cwd notebooks --no-progress-bar --log-output
-        notebooks/04_train_detectors.ipynb build/notebooks/04_train_detectors_team_${item}.ipynb
+        python -m nwnlib.experiments.notebook 04_train_detectors team_${item}
         -p scale ${scale} -p case ${item} -p family team -p datasets_dir ../build/datasets
         -p models_dir ../build/models -p figures_dir ../figures
       deps:
         - notebooks/04_train_detectors.ipynb
         - build/datasets/${item}
-        - nwnlib/detect/state.py
-        - nwnlib/detect/team.py
-        - nwnlib/detect/detectors.py
-        - nwnlib/detect/attribution.py
-        - nwnlib/detect/train.py
+        - nwnlib/__init__.py
+        - nwnlib/base
+        - nwnlib/core
+        - nwnlib/data/__init__.py
+        - nwnlib/data/authors.py
+        - nwnlib/data/cases.py
+        - nwnlib/data/durations.py
+        - nwnlib/data/generate.py
+        - nwnlib/data/mine.py
         - nwnlib/data/outputs.py
-        - nwnlib/detect/detector_params.py
-        - nwnlib/detect/baselines.py
-        - nwnlib/ltl
+        - nwnlib/data/trajlog.py
+        - nwnlib/detect
+        - nwnlib/experiments/__init__.py
+        - nwnlib/experiments/config.py
+        - nwnlib/experiments/notebook.py
+        - nwnlib/experiments/parallel.py
         - nwnlib/experiments/pipeline.py
-        - nwnlib/experiments/report.py
         - nwnlib/experiments/plots.py
+        - nwnlib/experiments/report.py
         - nwnlib/experiments/runtime.py
+        - nwnlib/lowlevel/__init__.py
+        - nwnlib/lowlevel/params.py
+        - nwnlib/ltl
       params:
         - scale
         - seed
@@ -480,27 +584,33 @@ stages:
 
   published_team:
     cmd: >-
-      mkdir -p build/notebooks &&
-      papermill -k python3 --cwd notebooks --no-progress-bar --log-output
-      notebooks/06_compare_published_data.ipynb build/notebooks/06_compare_published_data_team.ipynb
+      python -m nwnlib.experiments.notebook 06_compare_published_data team
       -p scale ${scale} -p family team -p root .. -p figures_dir ../figures
     deps:
-      - data/authors/ShoppingMall
       - notebooks/06_compare_published_data.ipynb
+      - data/authors/ShoppingMall
+      - nwnlib/__init__.py
+      - nwnlib/base
+      - nwnlib/core
+      - nwnlib/data/__init__.py
       - nwnlib/data/authors.py
-      - nwnlib/data/replay.py
-      - nwnlib/core/nwn.py
-      - nwnlib/core/guidance.py
-      - nwnlib/detect/state.py
-      - nwnlib/detect/team.py
-      - nwnlib/detect/detectors.py
-      - nwnlib/detect/train.py
+      - nwnlib/data/cases.py
+      - nwnlib/data/durations.py
+      - nwnlib/data/generate.py
       - nwnlib/data/outputs.py
-      - nwnlib/detect/detector_params.py
-      - nwnlib/experiments/pipeline.py
+      - nwnlib/data/replay.py
+      - nwnlib/data/trajlog.py
+      - nwnlib/detect
+      - nwnlib/experiments/__init__.py
+      - nwnlib/experiments/config.py
+      - nwnlib/experiments/notebook.py
       - nwnlib/experiments/parallel.py
+      - nwnlib/experiments/pipeline.py
       - nwnlib/experiments/report.py
       - nwnlib/experiments/runtime.py
+      - nwnlib/lowlevel/__init__.py
+      - nwnlib/lowlevel/params.py
+      - nwnlib/ltl
     params:
       - scale
       - seed
@@ -525,27 +635,40 @@ stages:
     foreach: ${mine.cases}
     do:
       cmd: >-
-        mkdir -p build/notebooks &&
-        papermill -k python3 --cwd notebooks --no-progress-bar --log-output
-        notebooks/09_mine_missions.ipynb build/notebooks/09_mine_missions_${item}.ipynb
-        -p scale ${scale} -p case ${item} -p datasets_dir ../build/datasets -p figures_dir ../figures
+        python -m nwnlib.experiments.notebook 09_mine_missions ${item}
+        -p scale ${scale} -p case ${item} -p datasets_dir ../build/datasets
+        -p figures_dir ../figures
       deps:
         - notebooks/09_mine_missions.ipynb
         - build/datasets/${item}
-        - nwnlib/ltl
-        - nwnlib/data/mine.py
-        - nwnlib/data/trajlog.py
-        - nwnlib/data/outputs.py
-        - nwnlib/data/generate.py
-        - nwnlib/data/cases.py
-        - nwnlib/core/nwn.py
-        - nwnlib/core/guidance.py
-        - nwnlib/core/env.py
         - nwnlib/environments/shopping_mall.yaml
+        - nwnlib/__init__.py
+        - nwnlib/base
+        - nwnlib/core
+        - nwnlib/data/__init__.py
+        - nwnlib/data/authors.py
+        - nwnlib/data/cases.py
+        - nwnlib/data/durations.py
+        - nwnlib/data/generate.py
+        - nwnlib/data/mine.py
+        - nwnlib/data/outputs.py
+        - nwnlib/data/trajlog.py
+        - nwnlib/detect/__init__.py
+        - nwnlib/detect/detector_params.py
+        - nwnlib/detect/encoding.py
+        - nwnlib/detect/model.py
+        - nwnlib/detect/progress.py
         - nwnlib/detect/train.py
-        - nwnlib/experiments/mining.py
+        - nwnlib/experiments/__init__.py
         - nwnlib/experiments/config.py
+        - nwnlib/experiments/mining.py
+        - nwnlib/experiments/notebook.py
+        - nwnlib/experiments/parallel.py
+        - nwnlib/experiments/pipeline.py
         - nwnlib/experiments/runtime.py
+        - nwnlib/lowlevel/__init__.py
+        - nwnlib/lowlevel/params.py
+        - nwnlib/ltl
       params:
         - scale
         - seed
@@ -565,23 +688,36 @@ stages:
 
   mine_published:
     cmd: >-
-      mkdir -p build/notebooks &&
-      papermill -k python3 --cwd notebooks --no-progress-bar --log-output
-      notebooks/10_mine_published_files.ipynb build/notebooks/10_mine_published_files.ipynb
+      python -m nwnlib.experiments.notebook 10_mine_published_files
       -p scale ${scale} -p root .. -p figures_dir ../figures
     deps:
-      - data/authors/ShoppingMall
       - notebooks/10_mine_published_files.ipynb
-      - nwnlib/ltl
-      - nwnlib/data/mine.py
+      - data/authors/ShoppingMall
+      - nwnlib/__init__.py
+      - nwnlib/base
+      - nwnlib/core
+      - nwnlib/data/__init__.py
       - nwnlib/data/authors.py
+      - nwnlib/data/cases.py
+      - nwnlib/data/durations.py
+      - nwnlib/data/generate.py
+      - nwnlib/data/mine.py
+      - nwnlib/data/outputs.py
       - nwnlib/data/replay.py
-      - nwnlib/core/nwn.py
-      - nwnlib/core/guidance.py
+      - nwnlib/data/trajlog.py
+      - nwnlib/detect/__init__.py
+      - nwnlib/detect/detector_params.py
+      - nwnlib/experiments/__init__.py
+      - nwnlib/experiments/config.py
       - nwnlib/experiments/mining.py
+      - nwnlib/experiments/notebook.py
+      - nwnlib/experiments/parallel.py
       - nwnlib/experiments/pipeline.py
       - nwnlib/experiments/report.py
       - nwnlib/experiments/runtime.py
+      - nwnlib/lowlevel/__init__.py
+      - nwnlib/lowlevel/params.py
+      - nwnlib/ltl
     params:
       - scale
       - published
@@ -599,14 +735,10 @@ stages:
 
   table1:
     cmd: >-
-      mkdir -p build/notebooks &&
-      papermill -k python3 --cwd notebooks --no-progress-bar --log-output
-      notebooks/11_report_table1.ipynb build/notebooks/11_report_table1.ipynb
+      python -m nwnlib.experiments.notebook 11_report_table1
       -p scale ${scale} -p figures_dir ../figures
     deps:
       - notebooks/11_report_table1.ipynb
-      - nwnlib/experiments/report.py
-      - nwnlib/experiments/mining.py
       - figures/metrics/train_forbidden_zone.json
       - figures/metrics/train_sequentiality.json
       - figures/metrics/train_mutual_exclusion.json
@@ -627,6 +759,28 @@ stages:
       - figures/metrics/train_team_simultaneity.json
       - figures/metrics/train_team_recurrency.json
       - figures/metrics/train_team_low_level.json
+      - nwnlib/__init__.py
+      - nwnlib/base
+      - nwnlib/core
+      - nwnlib/data/__init__.py
+      - nwnlib/data/authors.py
+      - nwnlib/data/cases.py
+      - nwnlib/data/durations.py
+      - nwnlib/data/generate.py
+      - nwnlib/data/mine.py
+      - nwnlib/data/outputs.py
+      - nwnlib/data/trajlog.py
+      - nwnlib/detect
+      - nwnlib/experiments/__init__.py
+      - nwnlib/experiments/config.py
+      - nwnlib/experiments/mining.py
+      - nwnlib/experiments/notebook.py
+      - nwnlib/experiments/parallel.py
+      - nwnlib/experiments/pipeline.py
+      - nwnlib/experiments/report.py
+      - nwnlib/lowlevel/__init__.py
+      - nwnlib/lowlevel/params.py
+      - nwnlib/ltl
     params:
       - cases.names
       - mine.cases

@@ -1,5 +1,5 @@
-# The pipeline's parameters, one section per stage (DESIGN.md §9). nwnlib.experiments.config.load_params checks
-# every key: an unknown key or a wrong type is an error naming it.
+# The pipeline's parameters, one section per stage (docs/design.md §9). nwnlib.experiments.config.load_params
+# checks every key: an unknown key or a wrong type is an error naming it.
 scale: full          # full: the paper's sizes; smoke: the same graph at toy scale (tests, CI)
 seed: 0              # root of every random choice in the pipeline
 environment:
@@ -74,7 +74,7 @@ train:                 # nwnlib.detect.detector_params.TrainConfig
   val_fraction: 0.1
   test_fraction: 0.1
   device: auto         # auto: CUDA when torch sees one, else the CPU | cpu | cuda (tested: cpu)
-cases:                 # the seven cases of DESIGN.md §3 (nwnlib.data.cases), generated and trained on
+cases:                 # the seven cases of docs/design.md §3 (nwnlib.data.cases), generated and trained on
   names: [forbidden_zone, sequentiality, mutual_exclusion, conditional_access, simultaneity,
           recurrency, low_level]
   n: 2000              # trajectories per case (half normal, half spurious)

@@ -1,4 +1,4 @@
-"""Benchmark: the dataset generator and its random policy (DESIGN.md §4).
+"""Benchmark: the dataset generator and its random policy (docs/design.md §4).
 
 1. ``generate(case, n, seed)`` for the 7 cases on the ShoppingMall (4 robots), one process:
    trajectories/s, runs simulated per kept trajectory, mean steps per trajectory, steps/s. The
@@ -308,11 +308,11 @@ def bench_scale(sizes: list[int], n_steps: int, seed: int, repeat: int, capacity
     print("naive enumeration at the start state (all robots in the start place):")
     print()
     table(["N", "start out-degree d", "(1+d)^N - 1 robot-move combinations",
-           "x |out(q0)| (DESIGN §4 count)", "enabled", "enumeration time", "vs one policy step"],
+           "x |out(q0)| (docs/design.md §4 count)", "enabled", "enumeration time", "vs one policy step"],
           naive_rows)
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=2000, help="trajectories per case in section 1 (even)")
     ap.add_argument("--seed", type=int, default=0)
@@ -326,7 +326,7 @@ def main() -> None:
     ap.add_argument("--scale-sizes", default="4,8,16", help="team sizes of section 3")
     ap.add_argument("--scale-capacity", type=int, default=16, help="capacity.default in section 3")
     ap.add_argument("--cases", default=",".join(CASES), help="comma-separated case names")
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
     cases = [CASES[name] for name in args.cases.split(",")]
     sizes = [int(s) for s in args.scale_sizes.split(",")]
     if max(sizes) > args.scale_capacity:

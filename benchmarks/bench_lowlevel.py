@@ -1,4 +1,4 @@
-"""Benchmark: the low-level simulator (VMAS + RRT* + potential fields, DESIGN.md §8), ShoppingMall.
+"""Benchmark: the low-level simulator (VMAS + RRT* + potential fields, docs/design.md §8), ShoppingMall.
 
 1. Env-steps/s of the mall with 4 agents (``MallScenario`` through ``vmas.make_env``) at
    num_envs = 1, 32, 256 (``--envs``): (a) raw VMAS stepping with constant actions, (b) VMAS plus
@@ -22,6 +22,10 @@
 
     python benchmarks/bench_lowlevel.py [--envs 1,32,256] [--steps 300] [--repeat 3]
                                         [--loop-moves 30] [--loop-repeats 4] [--profile-repeats 8]
+                                        [--skip 1,3,5] [--repeats 32] [--planner-iterations 1500]
+
+``--repeats`` and ``--planner-iterations`` shrink the simulator's own parameters (a toy run, the
+tests: 1 and 800); the defaults are ``SimulationParams``', the figures' sizes.
 
 OMPL prints nanobind "leaked" warnings at exit: harmless.
 """
@@ -29,6 +33,7 @@ OMPL prints nanobind "leaked" warnings at exit: harmless.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import os
 import platform
@@ -275,13 +280,14 @@ def bench_loop(env: Environment, p: SimulationParams, sim: Simulator, full, tab,
             continue
         checked += 1
         same += round(float(a0[k]), 2) == tab.get(*key).samples[i % p.repeats]
-    print(f"batch replica vs duration_table's samples (960-env batch): {same}/{checked} equal")
+    print("batch replica vs duration_table's samples "
+          f"({len(moves) * p.repeats}-env batch): {same}/{checked} equal")
     print()
 
 
 # -- 4. measured vs authors' durations -------------------------------------------------------
 def bench_compare(env: Environment, p: SimulationParams, seed: int, tab) -> None:
-    print("## 4. measured nominal durations (table of 2.) vs the authors' hand-set ones (DESIGN.md §2)")
+    print("## 4. measured nominal durations (table of 2.) vs the authors' hand-set ones (docs/design.md §2)")
     print()
     sim = Simulator(env, p, seed)
     rows, means, authors, lengths = [], [], [], []
@@ -352,7 +358,7 @@ def bench_profiles(env: Environment, p: SimulationParams, seed: int, reps: int, 
     print()
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--envs", default="1,32,256", help="num_envs of section 1")
     ap.add_argument("--steps", type=int, default=300, help="steps per timing in section 1")
@@ -362,8 +368,14 @@ def main() -> None:
     ap.add_argument("--loop-repeats", type=int, default=4, help="repeats per move of section 3")
     ap.add_argument("--profile-repeats", type=int, default=8, help="repeats of section 5's tables")
     ap.add_argument("--skip", default="", help="comma-separated sections to skip (1,3,5)")
-    args = ap.parse_args()
+    ap.add_argument("--repeats", type=int, default=SimulationParams().repeats,
+                    help="duration-table samples per move of sections 2 and 4 (a toy run: fewer)")
+    ap.add_argument("--planner-iterations", type=int, default=SimulationParams().planner_iterations,
+                    help="RRT* iterations per path (a toy run: fewer)")
+    args = ap.parse_args(argv)
     skip = set(args.skip.split(",")) - {""}
+    if skip - {"1", "3", "5"}:
+        ap.error(f"--skip: sections 1, 3 and 5 only (2 and 4 are what the others read), got {args.skip}")
     torch.set_num_threads(1)  # DEPENDENCIES.md: one thread is fastest for VMAS on 2 cores
     t_all, c_all = time.perf_counter(), time.process_time()
     print(f"machine: {cpu_model()}, {os.cpu_count()} cores, python {platform.python_version()}, "
@@ -371,7 +383,8 @@ def main() -> None:
           f"{os.getloadavg()[0]:.2f} at start")
     print()
     env = load("shopping_mall")
-    p = SimulationParams()
+    p = dataclasses.replace(SimulationParams(), repeats=args.repeats,
+                            planner_iterations=args.planner_iterations)
     # duration_table's starts/routes for the full table; building them first plans the RRT* paths
     # in duration_table's own order (OMPL is seeded once per process; paths depend on the order)
     sim = Simulator(env, p, args.seed)

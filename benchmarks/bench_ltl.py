@@ -1,6 +1,6 @@
-"""Benchmark: LTLf missions -> minimal DFA, and the exact monitor's throughput (DESIGN.md §3).
+"""Benchmark: LTLf missions -> minimal DFA, and the exact monitor's throughput (docs/design.md §3).
 
-1. DFA construction for the 12 formulas of the paper's seven cases (DESIGN.md §3): total seconds
+1. DFA construction for the 12 formulas of the paper's seven cases (docs/design.md §3): total seconds
    of ``nwnlib.ltl.to_dfa`` over all 12, its cache cleared first, best of ``--repeat``; a Markdown
    table of the state counts.
 2. Monitor throughput on ``--traces`` random traces of length ``--length`` over y1..y10 (each
@@ -25,7 +25,7 @@ from _machine import cpu_model
 from nwnlib import ltl
 from nwnlib.ltl import automaton
 
-CASES = [  # (case, kind, formula): DESIGN.md §3
+CASES = [  # (case, kind, formula): docs/design.md §3
     ("forbidden_zone", "normal", "F(y8 & F(y7 & F y5)) & G(!y10 & !y9 & !y6)"),
     ("forbidden_zone", "spurious", "F(y8 & F(y7 & F y5))"),
     ("sequentiality", "normal", "F(y1 & F(y2 & F(y3 & F(y4 & F y5))))"),
@@ -62,7 +62,7 @@ def random_traces(n: int, length: int, p: float, seed: int) -> list[list[frozens
     return [[frozenset(PROPS[i] for i in np.flatnonzero(step)) for step in trace] for trace in bits]
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--traces", type=int, default=10_000)
@@ -70,7 +70,7 @@ def main() -> None:
     ap.add_argument("--p", type=float, default=0.2, help="probability of each proposition per step")
     ap.add_argument("--holds-sample", type=int, default=500)
     ap.add_argument("--seed", type=int, default=0)
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
 
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     print(f"machine: {cpu_model()}, {cores} cores, python {platform.python_version()}, "
@@ -79,7 +79,7 @@ def main() -> None:
     # 1. DFA construction
     formulas = [ltl.parse(text) for _, _, text in CASES]
     t_build, dfas = best_of(lambda: build_all(formulas), args.repeat)
-    print(f"\n## DFA construction: {len(formulas)} formulas of DESIGN.md §3")
+    print(f"\n## 1. DFA construction: {len(formulas)} formulas of docs/design.md §3")
     print(f"total {t_build:.4f} s (cache cleared, best of {args.repeat}), "
           f"{1e3 * t_build / len(formulas):.2f} ms per formula\n")
     print("| case | kind | formula | states | props |")
@@ -91,7 +91,7 @@ def main() -> None:
     traces = random_traces(args.traces, args.length, args.p, args.seed)
     n_obs = args.traces * args.length
     sample = traces[:args.holds_sample]
-    print(f"\n## Monitor: {args.traces} random traces x {args.length} steps over y1..y10 "
+    print(f"\n## 2. Monitor: {args.traces} random traces x {args.length} steps over y1..y10 "
           f"(p = {args.p}, seed {args.seed}), {n_obs:,} observations")
     ok = True
     for name, text in MONITORED:

@@ -36,14 +36,14 @@ def digest(results) -> str:
     return h.hexdigest()[:16]
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--case", default="forbidden_zone")
     ap.add_argument("--n", type=int, default=1000, help="runs per fit")
     ap.add_argument("--fits", type=int, default=4)
     ap.add_argument("--epochs", type=int, default=5, help="at most (early stopping may end sooner)")
     ap.add_argument("--threads", type=int, default=1, help="torch threads per fit")
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
     t_all, c_all = time.perf_counter(), time.process_time()
     print(f"machine: {cpu_model()}, {os.cpu_count()} cores, python {platform.python_version()}, "
           f"torch {torch.__version__}, load average {os.getloadavg()[0]:.2f} at start")

@@ -26,6 +26,8 @@ from pathlib import Path
 
 from _machine import table
 
+from nwnlib.detect import families
+from nwnlib.experiments import pipeline
 from nwnlib.experiments.config import load_params
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -48,10 +50,14 @@ def fits(figures: Path, params) -> list[dict]:
     """Every committed fit with its curve: name, validation losses, configured patience and
     cap, committed epochs, best epoch and seconds."""
     out = []
-    tc, team = params.train, params.team
+    tc = params.train
+    runs = []   # (family, its output stem per case, the fit's patience and epoch cap)
+    for name, fam in families.FAMILIES.items():   # a family trains with its own settings
+        fit_tc = fam.recipe.train_config(pipeline.family_config(params, name), tc)
+        runs.append((name, fam.case_stem, fit_tc.patience, fit_tc.epochs))
     for case in params.cases.names:
-        for family, stem, patience, cap in (("paper", case, tc.patience, tc.epochs),
-                                            ("team", f"team_{case}", team.patience, team.epochs)):
+        for family, case_stem, patience, cap in runs:
+            stem = case_stem(case)
             with (figures / f"curves_{stem}.csv").open() as f:
                 losses = [float(r["val_loss"]) for r in csv.DictReader(f)]
             m = json.loads((figures / "metrics" / f"train_{stem}.json").read_text())
@@ -69,11 +75,11 @@ def fits(figures: Path, params) -> list[dict]:
     return out
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--figures", default=str(ROOT / "figures"))
     ap.add_argument("--max-patience", type=int, default=5)
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
     params = load_params(ROOT / "params.yaml")
     min_delta = params.train.min_delta
     rows, totals = [], {p: [0.0, 0] for p in range(1, args.max_patience + 1)}

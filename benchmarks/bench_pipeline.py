@@ -1,4 +1,4 @@
-"""Benchmark: the full pipeline's training against its FLOP floor on this machine (DESIGN.md §9).
+"""Benchmark: the full pipeline's training against its FLOP floor on this machine (docs/design.md §9).
 
 Where do the hours of ``dvc repro`` go, and could any implementation of the configured work meet
 the 30-minute goal on 2 cores? For every model the full-scale pipeline trains (``train@<case>``,
@@ -43,6 +43,7 @@ from bench_train import FLOP_FORMULA, bench_peak, flops
 
 from nwnlib import conditioned, pipeline, train, trajlog
 from nwnlib.data.generate import generate
+from nwnlib.detect import families
 from nwnlib.detect.detector_params import ModelConfig, TeamConfig, ablated
 from nwnlib.detect.encoding import Vocabulary
 from nwnlib.detect.model import token_width
@@ -178,8 +179,9 @@ def read_metrics(directory: Path, params) -> dict[str, dict]:
     need |= {f"ablation_{n}.json": ("epochs", "train_seconds") for n, _ in ablation_runs(params)}
     need |= {"published.json": ("available", "rows"), "beyond.json": ("conditioned",
                                                                       "cross_environment")}
-    need |= {f"train_team_{c}.json": ("epochs", "train_seconds") for c in params.cases.names}
-    need |= {"published_team.json": ("available", "rows")}
+    team = families.get("team")   # its outputs' file names
+    need |= {f"train_{team.case_stem(c)}.json": ("epochs", "train_seconds") for c in params.cases.names}
+    need |= {f"{team.published_stem}.json": ("available", "rows")}
     out = {}
     for name, keys in need.items():
         path = directory / name
@@ -286,14 +288,15 @@ def main(argv=None) -> int:
         rows.append(("beyond", f"{params.beyond.other_environment} {case}", fit_cost(
             base, tc, do.trajectories, lengths_of(do.trajectories), split_of(do.trajectories, yo),
             r["epochs_here"]), r.get("train_seconds_here")))
-    team_cfg = params.team   # team.fit: params.train with the team's epochs and patience
+    team = families.get("team")
+    team_cfg = pipeline.family_config(params, "team")   # team.fit: params.train with its epochs
     for case in params.cases.names:
-        d, mt = data[case], m[f"train_team_{case}.json"]
+        d, mt = data[case], m[f"train_{team.case_stem(case)}.json"]
         y = labels(d)
         rows.append(("team", case, team_fit_cost(team_cfg, tc, d.trajectories, y,
                                                  split_of(d.trajectories, y), mt["epochs"]),
                      mt["train_seconds"]))
-    published_rows("published_team", lambda t, y, s, e: team_fit_cost(team_cfg, tc, t, y, s, e))
+    published_rows(team.published_stem, lambda t, y, s, e: team_fit_cost(team_cfg, tc, t, y, s, e))
 
     print(f"## every fit of the full pipeline: datasets {how}; peak {peak / 1e9:.1f} GFLOP/s")
     print()

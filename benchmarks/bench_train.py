@@ -1,17 +1,18 @@
 """Benchmark: training and inference of the detector on the CPU, against the machine's limit
-(DESIGN.md §7).
+(docs/design.md §7).
 
 All timed parts run on ``--threads`` torch threads (default 2, ``torch.set_num_threads``).
 
 1. The limit: fp32 matmuls in this run, square ``torch.mm`` and ``F.linear`` at the model's shapes
    (best of ``--peak-repeat``), on ``--threads`` and on ``--probe-threads`` threads; the fastest on
    ``--threads`` is the peak every floor below uses.
-2. One epoch of ``nwnlib.detect.train.fit``'s training loop, re-implemented the way ``fit`` does it
-   (same split, vocabulary, seeded ``_batches`` length buckets of ``TrainConfig().batch_size``,
-   ``_encoded`` once before the loop, ``use_deterministic_algorithms``, Adam, BCE-with-logits),
-   over the 1600 training trajectories of ``generate("forbidden_zone", 2000, 0)``, the paper
-   model. Seconds per epoch (goal <= 5 s), real and padded tokens, achieved GFLOP/s from an
-   analytic FLOP count (printed), and the FLOP floor at the peak of section 1. The validation
+2. One epoch of ``nwnlib.detect.train.fit``'s training loop on ``fit``'s own set-up
+   (``train.prepare``, the recipe ``fit`` runs: same split, vocabulary, seeded length buckets of
+   ``TrainConfig().batch_size`` for training and validation, encoded once before the loop,
+   ``use_deterministic_algorithms``, Adam, BCE-with-logits), over the 1600 training trajectories
+   of ``generate("forbidden_zone", 2000, 0)``, the paper model. Seconds per epoch (goal <= 5 s),
+   real and padded tokens, achieved GFLOP/s from an analytic FLOP count (printed), and the FLOP
+   floor at the peak of section 1. The validation
    pass ``fit`` adds per epoch is timed apart. One more epoch on ``--probe-threads`` threads
    shows whether the cores are shared (OpenMP threads of two processes on two cores).
 3. ``train.fit`` to early stopping (``TrainConfig(threads=--threads)``, otherwise the default)
@@ -27,7 +28,8 @@ All timed parts run on ``--threads`` torch threads (default 2, ``torch.set_num_t
    and the top operators by self time.
 7. (``--whatif``) the same epoch with the variants of ``train.py`` one could change without
    changing the model: no fill of uninitialised memory, no deterministic algorithms, Adam
-   ``foreach`` / ``fused``; and the validation pass in length-bucketed batches of 64.
+   ``foreach`` / ``fused``; and the validation pass in fit's batches against length-bucketed
+   batches of 256.
 8. The team detector (``params.yaml``'s ``team``: step tokens, a GRU) beside the paper model, per
    case of ``--train-cases``, both trained to early stopping on the same split and machine in
    this run: fit seconds and epochs, test F1, inference trajectories/s (best of
@@ -48,12 +50,13 @@ the numbers are inflated.
 
     python benchmarks/bench_train.py [--threads 2] [--probe-threads 1] [--epochs-timed 3]
                                      [--train-cases forbidden_zone,simultaneity] [--bs1-steps 300]
-                                     [--sections 1,2,3,4,5,6,8,9] [--whatif]
+                                     [--sections 1,2,3,4,5,6,8,9] [--whatif] [--n 2000] [--max-epochs E]
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import os
 import platform
@@ -70,13 +73,20 @@ from torch.profiler import ProfilerActivity, profile, record_function
 
 from nwnlib import train
 from nwnlib.data.generate import generate
-from nwnlib.detect.encoding import Batch, Vocabulary, encode
+from nwnlib.detect.encoding import Batch, encode
 from nwnlib.detect.model import CONFIGS, Detector, ModelConfig
 from nwnlib.detect.train import TrainConfig
 
 CLK = os.sysconf("SC_CLK_TCK")
 CASE = "forbidden_zone"
-N = 2000
+N = 2000                      # runs per generated case (--n)
+MAX_EPOCHS: int | None = None  # --max-epochs: a cap on the fits of sections 3 and 8 (None: theirs)
+
+
+def fit_config(threads: int) -> TrainConfig:
+    """``TrainConfig(threads=threads)``, its epochs capped at :data:`MAX_EPOCHS` when set."""
+    tc = TrainConfig(threads=threads)
+    return tc if MAX_EPOCHS is None else dataclasses.replace(tc, epochs=min(MAX_EPOCHS, tc.epochs))
 
 
 # -- contention ------------------------------------------------------------------------------
@@ -215,30 +225,18 @@ def bench_peak(threads: int, probe: int, repeat: int, rows_model: int) -> float:
 
 # -- 2. one epoch ----------------------------------------------------------------------------
 class Setup:
-    """What ``fit`` builds before its epoch loop, the same way (seeded)."""
+    """What ``fit`` builds before its epoch loop: ``train.prepare`` itself (the same split,
+    vocabulary, model, optimiser and batches, validation included), with one epoch and one
+    validation pass of its loop as methods."""
 
     def __init__(self, trajectories, y, tc: TrainConfig, config: str | ModelConfig = "paper") -> None:
         cfg = CONFIGS[config] if isinstance(config, str) else config
-        self.trajectories, self.y, self.tc = trajectories, y, tc
-        self.split = train.split(trajectories, y, tc.seed, tc.val_fraction, tc.test_fraction)
-        t0 = time.perf_counter()
-        train._deterministic(tc.seed, tc.threads)
-        self.vocab = Vocabulary.fit([trajectories[i] for i in self.split.train])
-        self.model = Detector(cfg, self.vocab)
-        self.opt = torch.optim.Adam(self.model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
-        self.loss_fn = nn.BCEWithLogitsLoss()
-        self.y_t = torch.tensor([float(v) for v in y])
-        self.lengths = [sum(len(st) for st in t) for t in trajectories]
-        self.rng = random.Random(tc.seed)
-        t1 = time.perf_counter()
-        groups = train._batches(self.split.train, self.lengths, tc.batch_size, self.rng)
-        heads = cfg.heads
-        self.batches = train._encoded(trajectories, groups, self.vocab, self.lengths, heads)
-        self.val_batches = [mb for _, parts in train._encoded(
-            trajectories, train._batches(self.split.val, self.lengths, 256, random.Random(0)),
-            self.vocab, self.lengths, heads) for mb in parts]
-        self.vocab.unknown.clear()  # as fit does: validation ids unseen in training are expected
-        self.seconds_model, self.seconds_encode = t1 - t0, time.perf_counter() - t1
+        self.prepared = p = train.prepare(train.PAPER, trajectories, y, cfg, tc)
+        self.trajectories, self.y, self.tc, self.split = trajectories, y, p.tc, p.split
+        self.vocab, self.model, self.opt, self.loss_fn = p.vocab, p.model, p.opt, p.loss_fn
+        self.y_t, self.lengths, self.rng = p.y_t, p.lengths, p.rng
+        self.batches, self.val_batches = p.train_batches, p.val_batches
+        self.seconds_model, self.seconds_encode = p.seconds_model, p.seconds_encode
         self.epoch_seconds = math.nan  # the best epoch of section 2
 
     def epoch(self, opt: torch.optim.Optimizer | None = None) -> float:
@@ -247,8 +245,16 @@ class Setup:
         total = train._epoch(self.model, opt, self.loss_fn, self.y_t, self.batches, self.rng)
         return total / len(self.split.train)
 
-    def validate(self) -> float:
-        return train._evaluate_batches(self.model, self.val_batches, self.y_t, self.loss_fn)[0]
+    def validate(self, batches: list | None = None) -> float:
+        """``fit``'s validation pass (``batches``: other micro-batches of the validation split)."""
+        batches = self.val_batches if batches is None else batches
+        return train._evaluate_batches(self.model, batches, self.y_t, self.loss_fn)[0]
+
+    def val_batches_of(self, size: int) -> list:
+        """The validation split in length-bucketed batches of ``size`` (``fit``'s seed), as
+        micro-batches: ``val_batches_of(tc.batch_size)`` are ``fit``'s own."""
+        return [mb for _, parts in self.prepared.batches(self.split.val, size, random.Random(0))
+                for mb in parts]
 
 
 def dataset(case: str, cache: dict) -> tuple[list, list[int], float]:
@@ -311,11 +317,12 @@ def bench_epoch(cache: dict, threads: int, probe: int, n_epochs: int, peak: floa
           f"tokens/s, {len(st.split.train) / best:,.0f} trajectories/s; FLOP floor "
           f"{f_real / peak / 1e9:.2f} s "
           f"({100 * f_real / peak / 1e9 / best:.0f} % of peak); the validation pass fit adds per epoch: "
-          f"{val_s:.2f} s ({len(st.split.val)} trajectories in batches of 256, no grad: "
+          f"{val_s:.2f} s ({len(st.split.val)} trajectories in fit's batches of {st.tc.batch_size}, "
+          "no grad: "
           f"{', '.join('x'.join(map(str, b.mask.shape)) for _, b in st.val_batches)} padded tokens for "
           f"{sum(int(b.mask.sum()) for _, b in st.val_batches):,} real ones)")
-    print("timing: the epoch loop re-implemented as fit runs it (same setup, batches, order, ops); "
-          "section 3 gives fit's own seconds per epoch (with validation) as a cross-check.")
+    print("timing: fit's epoch loop (train._epoch) on fit's own set-up (train.prepare: same batches, "
+          "order, ops); section 3 gives fit's own seconds per epoch (with validation) as a cross-check.")
     print(meter.line(threads))
     print()
     return st
@@ -324,35 +331,30 @@ def bench_epoch(cache: dict, threads: int, probe: int, n_epochs: int, peak: floa
 # -- 3. fit to early stopping ----------------------------------------------------------------
 def epoch_costs(trajs, y, tc: TrainConfig, peak: float) -> list[str]:
     """What one of ``fit``'s epochs costs on this case by its shapes: tokens, the FLOP floor of
-    the training loop, and the validation pass (fit's batches of 256 against length-bucketed
-    batches of 64, timed once with a fresh model: the speed does not depend on the weights)."""
-    s = train.split(trajs, y, tc.seed, tc.val_fraction, tc.test_fraction)
-    lengths = [sum(len(st) for st in t) for t in trajs]
-    cfg = CONFIGS["paper"]
-    vocab = Vocabulary.fit([trajs[i] for i in s.train])
-    torch.manual_seed(tc.seed)
-    model = Detector(cfg, vocab).eval()
-    y_t, loss_fn = torch.tensor([float(v) for v in y]), nn.BCEWithLogitsLoss()
+    the training loop, and the validation pass (fit's batches of ``tc.batch_size`` against one
+    batch of 256 sorted by length, timed once with the fresh model of ``train.prepare``: the
+    speed does not depend on the weights)."""
+    st = Setup(trajs, y, tc)
+    lengths, model = st.lengths, st.model.eval()
 
     def shapes(groups):
         return [(len(g), max(lengths[i] for i in g), sum(lengths[i] for i in g)) for g in groups]
 
-    tr = shapes(train._batches(s.train, lengths, tc.batch_size, random.Random(tc.seed)))
-    f_train, _ = flops(cfg, model.width, tr, training=True)
+    tr = shapes([g for g, _ in st.batches])
+    f_train, _ = flops(model.config, model.width, tr, training=True)
     out = [f"{sum(lengths) / len(lengths):.1f} / {max(lengths)}", f"{sum(t[2] for t in tr):,}",
            f"{sum(t[0] * t[1] for t in tr):,}", f"{f_train / peak / 1e9:.2f}"]
-    for size in (256, 64):
-        groups = train._batches(s.val, lengths, size, random.Random(0))
-        batches = [mb for _, parts in train._encoded(trajs, groups, vocab, lengths, cfg.heads)
-                   for mb in parts]
+    for size in (tc.batch_size, 256):
+        batches = st.val_batches_of(size)
         t0 = time.perf_counter()
-        train._evaluate_batches(model, batches, y_t, loss_fn)
-        out.append(f"{sum(a * b for a, b, _ in shapes(groups)):,} padded: {time.perf_counter() - t0:.2f} s")
+        st.validate(batches)
+        padded = sum(b.mask.numel() for _, b in batches)
+        out.append(f"{padded:,} padded: {time.perf_counter() - t0:.2f} s")
     return out
 
 
 def bench_fit(cache: dict, cases: list[str], threads: int, peak: float) -> None:
-    tc = TrainConfig(threads=threads)
+    tc = fit_config(threads)
     print(f"## 3. train.fit to early stopping, n={N}, 'paper' model, TrainConfig(threads={threads}) "
           f"(max {tc.epochs} epochs, patience {tc.patience}, batch {tc.batch_size}, lr {tc.lr})")
     print()
@@ -378,28 +380,31 @@ def bench_fit(cache: dict, cases: list[str], threads: int, peak: float) -> None:
     print("per epoch, by the case's shapes (the validation pass timed once, fresh model):")
     print()
     table(["case", "tokens/trajectory mean / max", "training real tokens", "training padded tokens",
-           f"training FLOP floor s at {peak:.0f} GFLOP/s", "validation pass, fit's batches of 256",
-           "validation pass, length-bucketed batches of 64"], costs)
+           f"training FLOP floor s at {peak:.0f} GFLOP/s",
+           f"validation pass, fit's batches of {tc.batch_size}",
+           "validation pass, length-bucketed batches of 256"], costs)
     print(meter.line(threads))
     print()
 
 
 def bench_team(cache: dict, cases: list[str], threads: int, repeat: int) -> None:
-    from nwnlib.detect import detectors
-    from nwnlib.detect.detector_params import TeamConfig
+    from nwnlib.detect import detectors, families
 
-    tc = TrainConfig(threads=threads)
+    tc = fit_config(threads)
+    configs = {name: families.get(name).default() for name in ("paper", "team")}
+    if MAX_EPOCHS is not None:   # the team family trains for its own epochs
+        configs["team"] = dataclasses.replace(configs["team"], epochs=min(MAX_EPOCHS, configs["team"].epochs))
     print(f"## 8. The team detector beside the paper model, n={N}, TrainConfig(threads={threads}); "
-          f"team: {TeamConfig()}")
+          f"team: {configs['team']}")
     print()
     meter = Meter()
     rows = []
     for case in cases:
         trajs, y, _ = dataset(case, cache)
         got = {}
-        for name in ("paper", "team"):
+        for name, config in configs.items():
             t0 = time.perf_counter()
-            res = detectors.fit(trajs, y, name, tc)
+            res = detectors.fit(trajs, y, config, tc)
             wall = time.perf_counter() - t0
             det = detectors.trained(res)
             test = [trajs[i] for i in res.split.test]
@@ -715,20 +720,18 @@ def bench_whatif(st: Setup, threads: int, rounds: int) -> None:
             best[k] = min(best[k], time.perf_counter() - t0)
     deterministic(True, fill)
     rows = [[name, f"{t:.2f}", f"{t / best[0]:.2f}"] for (name, _, _), t in zip(variants, best, strict=True)]
-    # the validation pass: fit's one batch of 256 against length-bucketed batches of 64
-    small = train._encoded(st.trajectories, train._batches(st.split.val, st.lengths, 64, random.Random(0)),
-                           st.vocab)
-    for name, batches in (("validation pass, batches of 256 (fit)", st.val_batches),
-                          ("validation pass, length-bucketed batches of 64", small)):
-        t = time_best(lambda batches=batches: train._evaluate_batches(st.model, batches, st.y_t, st.loss_fn),
-                      rounds)
+    # the validation pass: fit's batches (TrainConfig.batch_size) against length-bucketed ones of 256
+    for name, batches in ((f"validation pass, fit's batches of {st.tc.batch_size}", st.val_batches),
+                          ("validation pass, length-bucketed batches of 256", st.val_batches_of(256))):
+        t = time_best(lambda batches=batches: st.validate(batches), rounds)
         rows.append([name, f"{t:.2f}", f"{t / best[0]:.2f}"])
     table(["variant", "seconds", "vs the first row"], rows)
     print(meter.line(threads))
     print()
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
+    global N, MAX_EPOCHS
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--threads", type=int, default=2, help="torch threads of every timed part")
     ap.add_argument("--probe-threads", type=int, default=1,
@@ -744,7 +747,11 @@ def main() -> None:
     ap.add_argument("--heads-case", default="simultaneity", help="case of section 9 (Table II's)")
     ap.add_argument("--whatif", action="store_true", help="also run section 7")
     ap.add_argument("--whatif-rounds", type=int, default=2, help="best of WHATIF_ROUNDS in section 7")
-    args = ap.parse_args()
+    ap.add_argument("--n", type=int, default=N, help=f"runs per generated case ({N})")
+    ap.add_argument("--max-epochs", type=int, help="cap the epochs of the fits of sections 3 and 8 "
+                    "(default: theirs, to early stopping)")
+    args = ap.parse_args(argv)
+    N, MAX_EPOCHS = args.n, args.max_epochs
     sections = {int(s) for s in args.sections.split(",") if s}
     if args.whatif:
         sections.add(7)

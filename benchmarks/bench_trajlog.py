@@ -1,4 +1,4 @@
-"""Benchmark: parse the authors' 16 ShoppingMall dataset logs (DESIGN.md §5).
+"""Benchmark: parse the authors' 16 ShoppingMall dataset logs (docs/design.md §5).
 
 Prints actions/s of ``nwnlib.data.trajlog.read`` and of a naive reader run in the same process: one
 ``re.match`` per action building the same ``Action`` objects (what the authors' notebook does),
@@ -56,11 +56,11 @@ def best_time(fn, files, repeat):
     return best, result
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", type=Path, default=DEFAULT_DATA)
     ap.add_argument("--repeat", type=int, default=3)
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
     files = sorted(args.data.glob("Dataset*.txt"))
     packed = sorted(args.data.glob("Dataset*.txt.gz"))
     if not files and packed:   # the vendored copies: parse their text, not the gunzip

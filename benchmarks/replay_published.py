@@ -2,7 +2,7 @@
 
 For Dataset1, 2, 3, 4, 6 and their ``_noisy`` versions, each labelled segment of
 ``data/authors/NOTES.md`` is replayed under the ``renew`` observation rule
-(DESIGN.md §4) against the mission that produced it: normal segments (including the slow/fast
+(docs/design.md §4) against the mission that produced it: normal segments (including the slow/fast
 ones) against the normal mission, spurious segments against the spurious mission (Dataset4:
 variant A ``(y9 & y7)``, variant B ``y7`` in place of ``(y9 | y7)``). Printed per segment:
 accepted/total, how many go on after the mission is first satisfied (accepted with

@@ -9,6 +9,7 @@ The package is built in layers; each folder is one, and a module imports only fr
 layer and the layers below it (``tests/test_imports.py`` checks this):
 
 ====================  ==================================================================
+``nwnlib.base``       the floor every layer shares: ``order``, ``errors``, ``files``
 ``nwnlib.ltl``        missions: LTLf syntax, semantics, minimal DFAs, the exact monitor
 ``nwnlib.core``       the environment and the nets: ``env``, ``petri``, ``nwn``
 ``nwnlib.data``       logs and datasets: ``trajlog``, ``cases``, ``generate``, ``replay``, ...
@@ -18,8 +19,8 @@ layer and the layers below it (``tests/test_imports.py`` checks this):
 ``nwnlib.cli``        the ``nwn`` command, on top
 ====================  ==================================================================
 
-Every module is also reachable by its short name, imported on first use so that
-``import nwnlib`` stays light:
+Every module of ``core``, ``data``, ``detect`` and ``experiments`` is also reachable by its short
+name, imported on first use so that ``import nwnlib`` stays light:
 
 >>> from nwnlib import env, ltl, trajlog, generate
 >>> trajlog.__name__, generate.__name__
@@ -39,10 +40,11 @@ MODULES: dict[str, str] = {
     "encoding": "detect", "model": "detect", "train": "detect", "detector_params": "detect",
     "baselines": "detect", "attribution": "detect", "localise": "detect", "oracle": "detect",
     "conditioned": "detect", "state": "detect", "team": "detect", "detectors": "detect",
-    "progress": "detect",
+    "progress": "detect", "families": "detect",
     "config": "experiments", "pipeline": "experiments", "beyond": "experiments",
     "report": "experiments", "plots": "experiments", "mining": "experiments",
     "parallel": "experiments", "reproduce": "experiments", "runtime": "experiments",
+    "notebook": "experiments",
 }
 
 __all__ = ["MODULES", "__version__", *MODULES]

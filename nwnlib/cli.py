@@ -1,17 +1,27 @@
-"""The ``nwn`` command (argparse). ``nwn --help`` lists the commands; each lives in one function.
+"""The ``nwn`` command (argparse). ``nwn --help`` lists the commands; each is two functions side
+by side: ``_add_<command>`` (its sub-parser and flags) and ``_cmd_<command>`` (what it does),
+and :data:`COMMANDS` lists them in the help's order.
 
-Commands: ``env`` (inspect an environment file), ``log`` (check and summarise a trajectory log),
-``cases`` (the registered cases), ``generate`` (a dataset directory), ``replay`` (validate a log
-against the NWN model), ``simulate`` (VMAS duration tables and replays), ``train``,
-``evaluate``, ``detect`` (the Transformer detector), ``mine`` (learn the mission),
-``authors-dataset`` (a dataset directory from a published log), ``reproduce`` (the pipeline).
+Commands: ``env`` (check an environment file and print it), ``log`` (check and summarise a
+trajectory log), ``cases`` (the registered cases and their missions), ``generate`` (a labelled
+dataset directory), ``replay`` (validate a log against the NWN model), ``simulate`` (VMAS
+duration tables, replays and GIFs), ``train`` (a detector: the paper's Transformer, its
+ablations, or the team detector), ``evaluate`` (a detector's metrics on a dataset), ``detect``
+(score a log's trajectories, with ``--explain`` the step and robot to blame), ``mine`` (learn
+the mission, an LTLf formula, from labelled runs or benchmark traces), ``authors-dataset`` (a
+dataset directory from a published log), ``reproduce`` (the pipeline: ``dvc repro``).
 
 Every flag and output path is checked before any work starts. A command writes an output only
 where nothing stands, or over a previous output of the same kind with ``--force``
 (:mod:`nwnlib.data.outputs`). Errors in the user's input print one line
 ``nwn: error: <what>: <why>`` naming the flag, file, line or key, exit status 2; expected
 conditions print ``nwn: warning: ...``; JSON output is strict (an undefined metric is ``null``
-with a note). Nothing imports this module (DESIGN.md §10).
+with a note). Nothing imports this module (docs/design.md §10).
+
+>>> (sub,) = [a for a in build_parser()._actions if a.dest == "command"]
+>>> doc = " ".join(__doc__.split())
+>>> [c for c in sub.choices if f"``{c}`` (" not in doc]   # this docstring names every command
+[]
 """
 
 from __future__ import annotations
@@ -77,6 +87,16 @@ def _json(value: dict[str, Any]) -> str:
     return json.dumps(out, indent=2, allow_nan=False)
 
 
+def _add_env(sub: argparse._SubParsersAction) -> None:
+    """``nwn env``: its sub-parser and flags."""
+    p = sub.add_parser("env", help="check an environment file and print its places and moves",
+                       description="Load an environment (a YAML path or a shipped name such as "
+                                   "shopping_mall), check it, and print it.")
+    p.add_argument("env", metavar="ENV", help="environment YAML file or shipped name")
+    p.add_argument("--json", action="store_true", help="print JSON instead of text")
+    p.set_defaults(func=_cmd_env)
+
+
 def _cmd_env(args: argparse.Namespace) -> int:
     from .core.env import load
 
@@ -110,6 +130,17 @@ def _frame_kind():
     return outputs.CSV_HEADERS("log frame (CSV)", ",".join(trajlog.FRAME_COLUMNS))
 
 
+def _add_log(sub: argparse._SubParsersAction) -> None:
+    """``nwn log``: its sub-parser and flags."""
+    p = sub.add_parser("log", help="check a trajectory log strictly and summarise it",
+                       description="Parse a log in the authors' format (docs/design.md §5); any "
+                                   "malformed action is an error naming its line and column.")
+    p.add_argument("log", metavar="LOG", help="trajectory log file")
+    p.add_argument("--frame", metavar="CSV", help="also write one row per action to CSV")
+    _add_force(p)
+    p.set_defaults(func=_cmd_log)
+
+
 def _cmd_log(args: argparse.Namespace) -> int:
     from .data import outputs, trajlog
 
@@ -141,6 +172,13 @@ def _cmd_log(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_cases(sub: argparse._SubParsersAction) -> None:
+    """``nwn cases``: its sub-parser and flags."""
+    p = sub.add_parser("cases", help="list the registered cases with their missions")
+    p.add_argument("--json", action="store_true", help="print JSON instead of text")
+    p.set_defaults(func=_cmd_cases)
+
+
 def _cmd_cases(args: argparse.Namespace) -> int:
     from .data.cases import CASES
 
@@ -153,6 +191,34 @@ def _cmd_cases(args: argparse.Namespace) -> int:
         print(f"  normal:   {c.normal}")
         print(f"  spurious: {c.spurious}")
     return 0
+
+
+def _add_generate(sub: argparse._SubParsersAction) -> None:
+    """``nwn generate``: its sub-parser and flags."""
+    from .data.generate import GeneratorParams
+
+    gen = GeneratorParams()
+    p = sub.add_parser("generate", help="generate a labelled dataset directory for a case",
+                       description="Simulate the NWN of a case with the random policy and write "
+                                   "trajectories.txt, labels.csv and meta.json (docs/design.md §5).")
+    p.add_argument("--case", required=True, help="a registered case (see `nwn cases`)")
+    p.add_argument("--n", type=int, required=True, help="number of trajectories (even)")
+    p.add_argument("--seed", type=int, required=True, help="dataset seed")
+    p.add_argument("--env", default="shopping_mall", help="environment YAML or shipped name")
+    p.add_argument("--semantics", choices=["post", "renew"],
+                   help=f"observation semantics ({gen.semantics})")
+    p.add_argument("--durations", metavar="TABLE", help="duration table JSON from `nwn simulate`")
+    p.add_argument("--profile-table", action="append", metavar="PROFILE=TABLE",
+                   help="low_level: the anomalous robot's table, e.g. slow=slow.json (repeatable)")
+    p.add_argument("--max-steps", type=int, help=f"step limit of a run ({gen.max_steps})")
+    p.add_argument("--noise-std", type=float,
+                   help=f"multiplicative duration noise std ({gen.noise_std})")
+    p.add_argument("--unguided", action="store_true",
+                   help="no dead-end guidance: avoid traps only")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--out", required=True, help="dataset directory to write (must not exist)")
+    _add_force(p)
+    p.set_defaults(func=_cmd_generate)
 
 
 def _cmd_generate(args: argparse.Namespace) -> int:
@@ -197,6 +263,20 @@ def _cmd_generate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_replay(sub: argparse._SubParsersAction) -> None:
+    """``nwn replay``: its sub-parser and flags."""
+    p = sub.add_parser("replay", help="check a log against the NWN model of an environment and mission",
+                       description="Replay every trajectory; CSV on stdout: index,accepted,"
+                                   "first_illegal_step,reason.")
+    p.add_argument("--env", required=True, help="environment YAML or shipped name")
+    p.add_argument("--mission", required=True, help="LTLf mission formula")
+    p.add_argument("--semantics", choices=["post", "renew"], default="post")
+    p.add_argument("--strict-end", action="store_true",
+                   help="a step after the mission is first satisfied is illegal")
+    p.add_argument("log", metavar="LOG", help="trajectory log file")
+    p.set_defaults(func=_cmd_replay)
+
+
 def _cmd_replay(args: argparse.Namespace) -> int:
     from .core.env import load
     from .data import trajlog
@@ -219,6 +299,33 @@ def _robot_profiles(specs: Sequence[str] | None) -> dict[int, str]:
             raise ValueError(f"--robot-profile {spec!r}: expected r<id>=<profile>, e.g. r2=slow")
         profiles[int(rid[1:])] = name
     return profiles
+
+
+def _add_simulate(sub: argparse._SubParsersAction) -> None:
+    """``nwn simulate``: its sub-parser and flags."""
+    from .lowlevel.params import PROFILES, SimulationParams
+
+    p = sub.add_parser("simulate", help="measure a duration table in VMAS, or replay a trajectory",
+                       description="Low-level simulation (VMAS + OMPL RRT* + potential fields): "
+                                   "a duration table of every directed move (--out), or a replay "
+                                   "of one logged trajectory (--replay, optionally --gif).")
+    p.add_argument("--env", default="shopping_mall", help="environment YAML or shipped name")
+    p.add_argument("--out", metavar="TABLE", help="duration table JSON to write")
+    p.add_argument("--repeats", type=int,
+                   help=f"samples per directed move ({SimulationParams().repeats})")
+    p.add_argument("--profile", help="profile of the measured robot: "
+                   f"{', '.join(PROFILES)} (nominal)")
+    p.add_argument("--seed", type=int, default=0, help="planner and sampling seed (0)")
+    p.add_argument("--replay", metavar="LOG", help="replay a trajectory of this log")
+    p.add_argument("--index", type=int, default=0, help="which trajectory of --replay (0)")
+    p.add_argument("--gif", metavar="OUT.gif", help="write the replay as an animated GIF")
+    p.add_argument("--frame-every", type=int, default=5,
+                   help="simulation steps per GIF frame (5)")
+    p.add_argument("--robot-profile", action="append", metavar="rID=PROFILE",
+                   help="anomaly profile of one robot in the replay, e.g. r2=slow")
+    _add_force(p)
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_simulate)
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
@@ -310,6 +417,31 @@ def _curves_kind():
     return outputs.CSV_HEADERS("training curves (CSV)", "epoch,")
 
 
+def _add_train(sub: argparse._SubParsersAction) -> None:
+    """``nwn train``: its sub-parser and flags."""
+    from .detect.detector_params import DEVICES, TeamConfig, TrainConfig
+
+    p = sub.add_parser("train", help="train a detector on a dataset directory",
+                       description="Split 80/10/10 (stratified, seeded, no trajectory in two "
+                                   "splits), train, pick the threshold on validation, report the "
+                                   "test metrics as JSON; writes MODEL and MODEL.curves.csv.")
+    p.add_argument("--data", required=True, help="dataset directory (log + labels.csv)")
+    p.add_argument("--config", help="paper (default), onehot, raw, mean_pool, reduced_heads, "
+                   "increased_heads (the paper's detector and its ablations), team (step tokens "
+                   "of the team's state and timing, a GRU), or a YAML file of ModelConfig keys")
+    p.add_argument("--seed", type=int, default=TrainConfig().seed,
+                   help=f"split and initialisation seed ({TrainConfig().seed})")
+    p.add_argument("--epochs", type=int, help=f"maximum epochs (the paper configurations "
+                   f"{TrainConfig().epochs}, team {TeamConfig().epochs})")
+    p.add_argument("--device", choices=DEVICES, default="auto",
+                   help="where to train: auto (CUDA when torch sees one, else the CPU), cpu, cuda")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--out", required=True,
+                   help="checkpoint file to write (must not exist), and OUT.curves.csv")
+    _add_force(p)
+    p.set_defaults(func=_cmd_train)
+
+
 def _cmd_train(args: argparse.Namespace) -> int:
     import dataclasses
 
@@ -323,7 +455,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
     if args.epochs is not None:
         tc = dataclasses.replace(tc, epochs=args.epochs)
     config = _model_config(args.config)
-    if isinstance(config, detectors.TeamConfig) and args.epochs is not None:
+    if args.epochs is not None and "epochs" in {f.name for f in dataclasses.fields(config)}:
         config = dataclasses.replace(config, epochs=args.epochs)
     data = trajlog.read_dataset(args.data)
     try:
@@ -345,6 +477,16 @@ def _cmd_train(args: argparse.Namespace) -> int:
                  "device": train.resolve_device(tc.device).type,
                  **{k: v for k, v in extra.items() if k == "split"}}))
     return 0
+
+
+def _add_evaluate(sub: argparse._SubParsersAction) -> None:
+    """``nwn evaluate``: its sub-parser and flags."""
+    p = sub.add_parser("evaluate", help="metrics of a detector on a dataset directory (JSON)")
+    p.add_argument("--model", required=True)
+    p.add_argument("--data", required=True)
+    p.add_argument("--split", choices=["all", "test"], default="all",
+                   help="all trajectories, or the test split of the training run")
+    p.set_defaults(func=_cmd_evaluate)
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
@@ -369,6 +511,19 @@ def _scores_kind():
     from .data import outputs
 
     return outputs.CSV_HEADERS("scores (CSV)", "index,score,label")
+
+
+def _add_detect(sub: argparse._SubParsersAction) -> None:
+    """``nwn detect``: its sub-parser and flags."""
+    p = sub.add_parser("detect", help="score every trajectory of a log (CSV: index,score,label)")
+    p.add_argument("--model", required=True)
+    p.add_argument("log", metavar="LOG")
+    p.add_argument("--explain", action="store_true",
+                   help="add the step and robot with the highest blame (gradient x input) of each "
+                        "flagged trajectory (columns step,robot)")
+    p.add_argument("--out", metavar="CSV", help="write the CSV here instead of stdout")
+    _add_force(p)
+    p.set_defaults(func=_cmd_detect)
 
 
 def _cmd_detect(args: argparse.Namespace) -> int:
@@ -401,6 +556,18 @@ def _cmd_detect(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_authors_dataset(sub: argparse._SubParsersAction) -> None:
+    """``nwn authors-dataset``: its sub-parser and flags."""
+    p = sub.add_parser("authors-dataset", help="a dataset directory from an authors' log and "
+                       "its label segments")
+    p.add_argument("file", metavar="FILE", help="one of the authors' published logs")
+    p.add_argument("--preset", help="segments of a published file, e.g. ShoppingMall/Dataset2")
+    p.add_argument("--segments", help="segments as START:END=LABEL,..., e.g. 0:1000=0,1000:2000=1")
+    p.add_argument("--out", required=True, help="dataset directory to write (must not exist)")
+    _add_force(p)
+    p.set_defaults(func=_cmd_authors_dataset)
+
+
 def _cmd_authors_dataset(args: argparse.Namespace) -> int:
     from .data import authors, trajlog
 
@@ -418,6 +585,57 @@ def _mined_kind():
     from .data import outputs
 
     return outputs.JSON_WITH("mined formula (JSON)", "formula", "train")
+
+
+def _add_mine(sub: argparse._SubParsersAction) -> None:
+    """``nwn mine``: its sub-parser and flags."""
+    from .ltl.patterns import FAMILIES
+    from .ltl.search import LearnParams
+
+    learn = LearnParams()
+    off = ", ".join(f"--{f.option}" for f in FAMILIES.values() if f.option and not getattr(learn, f.option))
+    p = sub.add_parser("mine", help="learn the mission (an LTLf formula) from labelled runs",
+                       description="Learn an LTLf formula that the normal runs (label 0) of a "
+                                   "dataset directory satisfy and its spurious runs (label 1) "
+                                   "violate: ordered visits, avoidances, guards, responses, "
+                                   "precedences and repeated visits (ordered phases, factors and "
+                                   f"positions from the start with {off}) combined by & and |, "
+                                   "or, where those do not fit, a formula of the general LTLf "
+                                   "search. JSON on stdout: formula, size, seconds, "
+                                   "consistent, train counts (and test counts with --test). Exit "
+                                   "status 3 (the JSON still printed) when the formula "
+                                   "misclassifies more training runs than --max-error allows.")
+    p.add_argument("--data", help="dataset directory (log + labels.csv)")
+    p.add_argument("--traces", metavar="FILE.json", help="instead of --data: a file of the "
+                   "LTLf-learning benchmark format (positive_traces: label 0; .json.gz too)")
+    p.add_argument("--env", help="environment YAML or shipped name (default: the dataset's "
+                   "meta.json environment, else shopping_mall)")
+    p.add_argument("--semantics", choices=["post", "renew"],
+                   help="observation semantics (default: the dataset's, else post)")
+    p.add_argument("--test", help="dataset directory (with --traces: a benchmark file) to test "
+                   "the learned formula on")
+    p.add_argument("--budget", type=float, help=f"search time in seconds ({learn.budget:g}); "
+                   "anytime: the best formula so far when it ends, within about 10 %%; memory "
+                   f"bounded (at most {learn.beam} chains kept per length)")
+    p.add_argument("--max-size", type=int,
+                   help=f"largest formula, in syntax-tree nodes ({learn.max_size})")
+    p.add_argument("--max-error", type=float,
+                   help="share of the runs the formula may misclassify, for noisy labels "
+                        f"({learn.max_error:g})")
+    p.add_argument("--seed", type=int, help=f"seed of the held-out validation split ({learn.seed})")
+    p.add_argument("--prefer", choices=["specific", "smallest"],
+                   help="the formula kept when both fit the held-out runs equally: the most "
+                        f"specific or the smallest ({learn.prefer})")
+    p.add_argument("--strict", action="store_true",
+                   help="also ordered visits with strict links, F(a & X F b)")
+    for fam in FAMILIES.values():   # the pattern families a flag switches (the registry's)
+        if fam.option:
+            on = getattr(learn, fam.option)
+            p.add_argument(f"--{fam.option}", action=argparse.BooleanOptionalAction, default=None,
+                           help=f"{fam.help} ({'on' if on else 'off'} by default)")
+    p.add_argument("--out", metavar="FILE.json", help="also write the JSON here")
+    _add_force(p)
+    p.set_defaults(func=_cmd_mine)
 
 
 def _cmd_mine(args: argparse.Namespace) -> int:
@@ -461,184 +679,28 @@ def _cmd_mine(args: argparse.Namespace) -> int:
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
-    from .data.generate import GeneratorParams
-    from .detect.detector_params import DEVICES, TeamConfig, TrainConfig
-    from .lowlevel.params import PROFILES, SimulationParams
-    from .ltl.patterns import FAMILIES
-    from .ltl.search import LearnParams
+def _add_reproduce(sub: argparse._SubParsersAction) -> None:
+    """``nwn reproduce``: listed here; its own options are :func:`nwnlib.experiments.reproduce.cli`'s
+    (:func:`main` hands it the arguments before this parser sees them)."""
+    sub.add_parser("reproduce", add_help=False,
+                   help="run the pipeline (dvc repro) saying what runs and how far it is; "
+                        "`nwn reproduce --help` for its options")
 
-    gen, learn = GeneratorParams(), LearnParams()
+
+#: the commands in the order ``nwn --help`` lists them: each adds its flags beside its function
+COMMANDS = (_add_env, _add_log, _add_cases, _add_generate, _add_replay, _add_simulate, _add_train,
+            _add_evaluate, _add_detect, _add_mine, _add_authors_dataset, _add_reproduce)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``nwn`` parser: every command of :data:`COMMANDS` with its flags."""
     parser = argparse.ArgumentParser(
         prog="nwn",
         description="Nets-within-Nets multi-robot missions: model, generate, simulate, detect.")
     parser.add_argument("--version", action="version", version=f"nwnlib {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-
-    p = sub.add_parser("env", help="check an environment file and print its places and moves",
-                       description="Load an environment (a YAML path or a shipped name such as "
-                                   "shopping_mall), check it, and print it.")
-    p.add_argument("env", metavar="ENV", help="environment YAML file or shipped name")
-    p.add_argument("--json", action="store_true", help="print JSON instead of text")
-    p.set_defaults(func=_cmd_env)
-
-    p = sub.add_parser("log", help="check a trajectory log strictly and summarise it",
-                       description="Parse a log in the authors' format (DESIGN.md §5); any "
-                                   "malformed action is an error naming its line and column.")
-    p.add_argument("log", metavar="LOG", help="trajectory log file")
-    p.add_argument("--frame", metavar="CSV", help="also write one row per action to CSV")
-    _add_force(p)
-    p.set_defaults(func=_cmd_log)
-
-    p = sub.add_parser("cases", help="list the registered cases with their missions")
-    p.add_argument("--json", action="store_true", help="print JSON instead of text")
-    p.set_defaults(func=_cmd_cases)
-
-    p = sub.add_parser("generate", help="generate a labelled dataset directory for a case",
-                       description="Simulate the NWN of a case with the random policy and write "
-                                   "trajectories.txt, labels.csv and meta.json (DESIGN.md §5).")
-    p.add_argument("--case", required=True, help="a registered case (see `nwn cases`)")
-    p.add_argument("--n", type=int, required=True, help="number of trajectories (even)")
-    p.add_argument("--seed", type=int, required=True, help="dataset seed")
-    p.add_argument("--env", default="shopping_mall", help="environment YAML or shipped name")
-    p.add_argument("--semantics", choices=["post", "renew"],
-                   help=f"observation semantics ({gen.semantics})")
-    p.add_argument("--durations", metavar="TABLE", help="duration table JSON from `nwn simulate`")
-    p.add_argument("--profile-table", action="append", metavar="PROFILE=TABLE",
-                   help="low_level: the anomalous robot's table, e.g. slow=slow.json (repeatable)")
-    p.add_argument("--max-steps", type=int, help=f"step limit of a run ({gen.max_steps})")
-    p.add_argument("--noise-std", type=float,
-                   help=f"multiplicative duration noise std ({gen.noise_std})")
-    p.add_argument("--unguided", action="store_true",
-                   help="no dead-end guidance: avoid traps only")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.add_argument("--out", required=True, help="dataset directory to write (must not exist)")
-    _add_force(p)
-    p.set_defaults(func=_cmd_generate)
-
-    p = sub.add_parser("replay", help="check a log against the NWN model of an environment and mission",
-                       description="Replay every trajectory; CSV on stdout: index,accepted,"
-                                   "first_illegal_step,reason.")
-    p.add_argument("--env", required=True, help="environment YAML or shipped name")
-    p.add_argument("--mission", required=True, help="LTLf mission formula")
-    p.add_argument("--semantics", choices=["post", "renew"], default="post")
-    p.add_argument("--strict-end", action="store_true",
-                   help="a step after the mission is first satisfied is illegal")
-    p.add_argument("log", metavar="LOG", help="trajectory log file")
-    p.set_defaults(func=_cmd_replay)
-
-    p = sub.add_parser("simulate", help="measure a duration table in VMAS, or replay a trajectory",
-                       description="Low-level simulation (VMAS + OMPL RRT* + potential fields): "
-                                   "a duration table of every directed move (--out), or a replay "
-                                   "of one logged trajectory (--replay, optionally --gif).")
-    p.add_argument("--env", default="shopping_mall", help="environment YAML or shipped name")
-    p.add_argument("--out", metavar="TABLE", help="duration table JSON to write")
-    p.add_argument("--repeats", type=int,
-                   help=f"samples per directed move ({SimulationParams().repeats})")
-    p.add_argument("--profile", help="profile of the measured robot: "
-                   f"{', '.join(PROFILES)} (nominal)")
-    p.add_argument("--seed", type=int, default=0, help="planner and sampling seed (0)")
-    p.add_argument("--replay", metavar="LOG", help="replay a trajectory of this log")
-    p.add_argument("--index", type=int, default=0, help="which trajectory of --replay (0)")
-    p.add_argument("--gif", metavar="OUT.gif", help="write the replay as an animated GIF")
-    p.add_argument("--frame-every", type=int, default=5,
-                   help="simulation steps per GIF frame (5)")
-    p.add_argument("--robot-profile", action="append", metavar="rID=PROFILE",
-                   help="anomaly profile of one robot in the replay, e.g. r2=slow")
-    _add_force(p)
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=_cmd_simulate)
-
-    p = sub.add_parser("train", help="train a detector on a dataset directory",
-                       description="Split 80/10/10 (stratified, seeded, no trajectory in two "
-                                   "splits), train, pick the threshold on validation, report the "
-                                   "test metrics as JSON; writes MODEL and MODEL.curves.csv.")
-    p.add_argument("--data", required=True, help="dataset directory (log + labels.csv)")
-    p.add_argument("--config", help="paper (default), onehot, raw, mean_pool, reduced_heads, "
-                   "increased_heads (the paper's detector and its ablations), team (step tokens "
-                   "of the team's state and timing, a GRU), or a YAML file of ModelConfig keys")
-    p.add_argument("--seed", type=int, default=TrainConfig().seed,
-                   help=f"split and initialisation seed ({TrainConfig().seed})")
-    p.add_argument("--epochs", type=int, help=f"maximum epochs (the paper configurations "
-                   f"{TrainConfig().epochs}, team {TeamConfig().epochs})")
-    p.add_argument("--device", choices=DEVICES, default="auto",
-                   help="where to train: auto (CUDA when torch sees one, else the CPU), cpu, cuda")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.add_argument("--out", required=True,
-                   help="checkpoint file to write (must not exist), and OUT.curves.csv")
-    _add_force(p)
-    p.set_defaults(func=_cmd_train)
-
-    p = sub.add_parser("evaluate", help="metrics of a detector on a dataset directory (JSON)")
-    p.add_argument("--model", required=True)
-    p.add_argument("--data", required=True)
-    p.add_argument("--split", choices=["all", "test"], default="all",
-                   help="all trajectories, or the test split of the training run")
-    p.set_defaults(func=_cmd_evaluate)
-
-    p = sub.add_parser("detect", help="score every trajectory of a log (CSV: index,score,label)")
-    p.add_argument("--model", required=True)
-    p.add_argument("log", metavar="LOG")
-    p.add_argument("--explain", action="store_true",
-                   help="add the step and robot with the highest blame (gradient x input) of each "
-                        "flagged trajectory (columns step,robot)")
-    p.add_argument("--out", metavar="CSV", help="write the CSV here instead of stdout")
-    _add_force(p)
-    p.set_defaults(func=_cmd_detect)
-
-    p = sub.add_parser("mine", help="learn the mission (an LTLf formula) from labelled runs",
-                       description="Learn an LTLf formula that the normal runs (label 0) of a "
-                                   "dataset directory satisfy and its spurious runs (label 1) "
-                                   "violate: ordered visits, avoidances, guards, responses, "
-                                   "precedences and repeated visits "
-                                   "combined by & and |. JSON on stdout: formula, size, seconds, "
-                                   "consistent, train counts (and test counts with --test). Exit "
-                                   "status 3 (the JSON still printed) when the formula "
-                                   "misclassifies more training runs than --max-error allows.")
-    p.add_argument("--data", help="dataset directory (log + labels.csv)")
-    p.add_argument("--traces", metavar="FILE.json", help="instead of --data: a file of the "
-                   "LTLf-learning benchmark format (positive_traces: label 0; .json.gz too)")
-    p.add_argument("--env", help="environment YAML or shipped name (default: the dataset's "
-                   "meta.json environment, else shopping_mall)")
-    p.add_argument("--semantics", choices=["post", "renew"],
-                   help="observation semantics (default: the dataset's, else post)")
-    p.add_argument("--test", help="dataset directory (with --traces: a benchmark file) to test "
-                   "the learned formula on")
-    p.add_argument("--budget", type=float, help=f"search time in seconds ({learn.budget:g}); "
-                   "anytime: the best formula so far when it ends, within about 10 %%; memory "
-                   f"bounded (at most {learn.beam} chains kept per length)")
-    p.add_argument("--max-size", type=int,
-                   help=f"largest formula, in syntax-tree nodes ({learn.max_size})")
-    p.add_argument("--max-error", type=float,
-                   help="share of the runs the formula may misclassify, for noisy labels "
-                        f"({learn.max_error:g})")
-    p.add_argument("--seed", type=int, help=f"seed of the held-out validation split ({learn.seed})")
-    p.add_argument("--prefer", choices=["specific", "smallest"],
-                   help="the formula kept when both fit the held-out runs equally: the most "
-                        f"specific or the smallest ({learn.prefer})")
-    p.add_argument("--strict", action="store_true",
-                   help="also ordered visits with strict links, F(a & X F b)")
-    for fam in FAMILIES.values():   # the pattern families a flag switches (the registry's)
-        if fam.option:
-            on = getattr(learn, fam.option)
-            p.add_argument(f"--{fam.option}", action=argparse.BooleanOptionalAction, default=None,
-                           help=f"{fam.help} ({'on' if on else 'off'} by default)")
-    p.add_argument("--out", metavar="FILE.json", help="also write the JSON here")
-    _add_force(p)
-    p.set_defaults(func=_cmd_mine)
-
-    p = sub.add_parser("authors-dataset", help="a dataset directory from an authors' log and "
-                       "its label segments")
-    p.add_argument("file", metavar="FILE", help="one of the authors' published logs")
-    p.add_argument("--preset", help="segments of a published file, e.g. ShoppingMall/Dataset2")
-    p.add_argument("--segments", help="segments as START:END=LABEL,..., e.g. 0:1000=0,1000:2000=1")
-    p.add_argument("--out", required=True, help="dataset directory to write (must not exist)")
-    _add_force(p)
-    p.set_defaults(func=_cmd_authors_dataset)
-
-    sub.add_parser("reproduce", add_help=False,
-                   help="run the pipeline (dvc repro) saying what runs and how far it is; "
-                        "`nwn reproduce --help` for its options")
+    for add in COMMANDS:
+        add(sub)
     return parser
 
 

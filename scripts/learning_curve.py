@@ -106,7 +106,7 @@ def main(argv=None) -> int:
                      "val_n": len(s.val),
                      "test_n": len(s.test), "best_epoch": r.best_epoch, "epochs": len(r.history),
                      "val_loss": round(best["val_loss"], 4),
-                     "test": pipeline._rounded(m),
+                     "test": pipeline.rounded(m),
                      "seconds": round(time.perf_counter() - t0, 1)})
         print(json.dumps(rows[-1]), flush=True)
     if a.out:

@@ -36,13 +36,7 @@ FORBIDDEN = CASES["forbidden_zone"].normal                       # F(y8 & F(y7 &
 TINY = ModelConfig(d_model=32, heads=2, layers=1, ff=64, head_hidden=16, dropout=0.0)
 
 
-@pytest.fixture(autouse=True)
-def _torch_state():
-    threads, det = torch.get_num_threads(), torch.are_deterministic_algorithms_enabled()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
-    torch.use_deterministic_algorithms(det)
+pytestmark = pytest.mark.usefixtures("torch_state")   # conftest.py
 
 
 def _start(meta):
@@ -328,7 +322,7 @@ def test_robot_timing_on_a_generated_low_level_dataset(tmp_path):
     result = tr.fit(d.trajectories, y, TINY, tr.TrainConfig(epochs=1, threads=1))
     tr.save_checkpoint(tmp_path / "m.pt", result, None, {"test_indices": list(result.split.test)})
     out = robot_timing(params, tmp_path / "ll", tmp_path / "m.pt", tmp_path / "tables")
-    assert out["model"] == pipeline._rounded(tr.evaluate(result, d.trajectories, y))
+    assert out["model"] == pipeline.rounded(tr.evaluate(result, d.trajectories, y))
     by = out["by_variant"]
     assert sum(r["n"] for r in by.values()) == out["timing_statistic"]["n"] == len(result.split.test)
     # nominal durations x N(1, 0.1) noise: a robot 1.6x slow or 0.6x fast throughout stands out,
@@ -433,7 +427,7 @@ def test_likelihood_ratio_on_a_generated_low_level_dataset(tmp_path):
     tr.save_checkpoint(tmp_path / "m.pt", result, None, {"test_indices": list(result.split.test)})
     out = robot_timing(params, tmp_path / "ll", tmp_path / "m.pt", tmp_path / "tables")
     test = list(result.split.test)
-    assert out["likelihood_ratio"] == pipeline._rounded(tr.metrics([y[i] for i in test], s[test], 0.0))
+    assert out["likelihood_ratio"] == pipeline.rounded(tr.metrics([y[i] for i in test], s[test], 0.0))
     assert all("likelihood_ratio_flagged" in r for r in out["by_variant"].values())
 
 
@@ -483,7 +477,7 @@ def test_cross_environment_rows_are_the_same_with_two_workers(tmp_path):
     alone = tr.fit(d.trajectories, y, TINY, params.train,
                    data_split=tr.split(d.trajectories, y, params.train.seed,
                                        params.train.val_fraction, params.train.test_fraction))
-    assert rows[1]["mutual_exclusion"]["trained_here"] == pipeline._rounded(
+    assert rows[1]["mutual_exclusion"]["trained_here"] == pipeline.rounded(
         tr.evaluate(alone, d.trajectories, y))
 
 

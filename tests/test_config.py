@@ -53,3 +53,12 @@ def test_load_params_file_errors(tmp_path):
     p.write_text("scale: smoke\nenvironment: {name: shopping_mall, size: 3}\n")
     with pytest.raises(ConfigError, match=r"params\.yaml: environment\.size: unknown key"):
         load_params(p)
+
+
+def test_the_message_of_a_located_error_is_file_key_why():
+    err = ConfigError("params.yaml", "mine.budget", "expected a number, got 'x'")
+    assert (str(err), err.source, err.key, err.message) == (
+        "params.yaml: mine.budget: expected a number, got 'x'", "params.yaml", "mine.budget",
+        "expected a number, got 'x'")
+    assert str(ConfigError("params.yaml", "", "not UTF-8 text (byte 3)")) == \
+        "params.yaml: not UTF-8 text (byte 3)"

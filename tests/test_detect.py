@@ -1,4 +1,4 @@
-"""Tests of the detector (DESIGN.md §6-§7): encoding, model, training, checkpoints, baselines,
+"""Tests of the detector (docs/design.md §6-§7): encoding, model, training, checkpoints, baselines,
 the authors' label presets, and the ``nwn train/evaluate/detect/authors-dataset`` commands.
 
 Everything runs on the CPU with tiny models (d_model 32, one layer) and small generated or
@@ -22,7 +22,7 @@ import pytest
 import torch
 from sklearn import metrics as skm
 
-from nwnlib import authors, trajlog
+from nwnlib import authors, families, trajlog
 from nwnlib import train as tr
 from nwnlib.cli import main
 from nwnlib.core.env import load as load_env
@@ -179,7 +179,7 @@ def test_encode_log_order_step_index_and_label_transitions():
 
 
 def _reference_encode(trajectories, vocab):
-    """A second, plain implementation of DESIGN.md §6's fields: one action at a time."""
+    """A second, plain implementation of docs/design.md §6's fields: one action at a time."""
     width = max(n_actions(t) for t in trajectories)
     rows = {f: [] for f in ("robot", "p_start", "p_end", "labels", "duration", "step", "mask",
                             "robot_raw", "place_raw", "label_raw")}
@@ -605,7 +605,7 @@ def test_checkpoint_round_trip(tmp_path, trained, fz):
     assert [f.name for f in tmp_path.iterdir()] == ["m.pt"]          # no temporary left behind
     ck = torch.load(path, weights_only=True)
     assert ck["format"] == "nwnlib-detector-1"
-    model, vocab, threshold, ck = tr.load_checkpoint(path)
+    model, vocab, threshold, ck = families.get("paper").load(path)
     assert not model.training
     assert threshold == trained.threshold and ck["extra"] == {"note": "x"}
     assert model.config == trained.model.config and model.t_max == trained.model.t_max
@@ -628,7 +628,7 @@ def test_checkpoint_weights_must_fit_the_vocabulary(tmp_path, trained, edit):
     bad = tmp_path / "edited.pt"
     torch.save(ck, bad)
     with pytest.raises(ValueError, match="do not fit the checkpoint's vocabulary") as err:
-        tr.load_checkpoint(bad)
+        families.get("paper").load(bad)
     assert str(bad) in str(err.value)
 
 
@@ -641,7 +641,7 @@ def test_not_a_checkpoint(tmp_path):
     torch.save({"format": "something-else"}, other)
     for path in (text, listed, other, tmp_path / "missing.pt"):
         with pytest.raises(ValueError, match="not a detector checkpoint") as err:
-            tr.load_checkpoint(path)
+            families.get("paper").load(path)
         assert str(path) in str(err.value)
 
 
@@ -711,7 +711,7 @@ def test_cli_train_evaluate_detect(tmp_path, capsys, one_thread):
     rows = list(csv.reader(io.StringIO((tmp_path / "M.pt.curves.csv").read_text())))
     assert rows[0] == ["epoch", "train_loss", "val_loss", "val_accuracy", "val_f1"]
     assert [r[0] for r in rows[1:]] == ["1", "2"]
-    loaded, vocab, threshold, ck = tr.load_checkpoint(model)
+    loaded, vocab, threshold, ck = families.get("paper").load(model)
     assert dataclasses.asdict(loaded.config) == dataclasses.asdict(TINY)
     assert ck["train_config"]["epochs"] == 2 and ck["train_config"]["device"] == "auto"
 

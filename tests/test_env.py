@@ -1,6 +1,6 @@
-"""Tests of :mod:`nwnlib.core.env`: the environment YAML format of DESIGN.md §2.
+"""Tests of :mod:`nwnlib.core.env`: the environment YAML format of docs/design.md §2.
 
-The ShoppingMall oracle below (labels, moves, durations, goals) is hand-typed from DESIGN.md §2,
+The ShoppingMall oracle below (labels, moves, durations, goals) is hand-typed from docs/design.md §2,
 and the walls come from ``tests/data/env/mall_walls.csv`` (a copy of the project's
 ``data/mall_walls.csv``), so neither is read from the shipped YAML file under test. The bad-input
 cases mutate a valid environment dict, dump it to a temporary file and check that the loader
@@ -23,7 +23,7 @@ from nwnlib.core.env import EnvFileError, Environment, Robot, available, from_di
 
 DATA = Path(__file__).parent / "data" / "env"
 
-# -- the ShoppingMall oracle (DESIGN.md §2) --------------------------------------------------------
+# -- the ShoppingMall oracle (docs/design.md §2) ---------------------------------------------------
 MALL_LABELS = {"p1": "y5", "p2": "y6", "p3": "y1", "p4": "y2", "p5": "y7",
                "p6": "y3", "p7": "y9", "p8": "y8", "p9": "y4", "p10": "y10"}
 MALL_MOVES = {("p1", "p2"): 5, ("p1", "p3"): 7, ("p2", "p4"): 7, ("p3", "p4"): 8, ("p3", "p5"): 4,
@@ -414,3 +414,17 @@ def test_without_geometry_goal_raises():
 
 def test_module_exports():
     assert set(envmod.__all__) >= {"EnvFileError", "Environment", "load", "available", "from_dict"}
+
+
+def test_environment_and_config_errors_are_the_one_located_error():
+    """``EnvFileError`` and ``ConfigError`` name one class (:mod:`nwnlib.base.errors`): same
+    parts, same message."""
+    from nwnlib.base.errors import LocatedError
+    from nwnlib.core.env import YamlFileError
+    from nwnlib.experiments.config import ConfigError
+
+    assert EnvFileError is LocatedError is ConfigError
+    assert issubclass(YamlFileError, LocatedError)
+    with pytest.raises(ConfigError) as exc:   # an environment error is caught as either name
+        from_dict({"name": "x"}, source="e.yaml")
+    assert str(exc.value) == f"e.yaml: {exc.value.key}: {exc.value.message}"

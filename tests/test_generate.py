@@ -1,4 +1,4 @@
-"""The dataset generator (``nwnlib.data.generate``, DESIGN.md §3-§5): balance, exact labels, replay.
+"""The dataset generator (``nwnlib.data.generate``, docs/design.md §3-§5): balance, exact labels, replay.
 
 Labels are checked against an observation trace recomputed here from the trajectory and the
 environment alone (robots start at the team start; ``post``: Y = labels of every robot's place
@@ -38,7 +38,7 @@ N, SEED = 40, 11
 PAPER_CASES = {"forbidden_zone", "sequentiality", "mutual_exclusion", "conditional_access",
                "simultaneity", "recurrency", "low_level"}
 # mutual_exclusion under renew: the start label y4 is observed in step 1 (sources count), which
-# kills the branch G(!y3 & !y4); the other branch never reaches y5 in the mall (DESIGN.md §4).
+# kills the branch G(!y3 & !y4); the other branch never reaches y5 in the mall (docs/design.md §4).
 IMPOSSIBLE = {("mutual_exclusion", "renew")}
 GRID = [(c, s) for s in ("post", "renew") for c in CASES if (c, s) not in IMPOSSIBLE]
 MISSION_GRID = [(c, s) for c, s in GRID if CASES[c].kind == "mission"]

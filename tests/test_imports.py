@@ -1,14 +1,16 @@
-"""The package's layers (DESIGN.md §10, the layout issue): who may import whom.
+"""The package's layers (docs/design.md §10, the layout issue): who may import whom.
 
 Two checks: a static one over every module's import statements (each folder of ``nwnlib`` is a
 layer, and a module imports only its own layer and the layers below it, plus the finer rules of
-the detectors), and a dynamic one in fresh interpreters (what importing a module really loads).
+the detectors; each layer's "Layer rule:" says the same; no module uses another's private
+names), and a dynamic one in fresh interpreters (what importing a module really loads).
 """
 
 from __future__ import annotations
 
 import ast
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -19,15 +21,19 @@ import nwnlib
 
 PACKAGE = Path(nwnlib.__file__).parent
 
+#: the floor: shared helpers (natural order, located errors, atomic writes) below every layer;
+#: it imports nothing of the project, and every other layer may import it.
+FLOOR = "base"
 #: layer -> the layers its modules may import (besides their own and the package root).
 ALLOWED: dict[str, set[str]] = {
-    "ltl": set(),
-    "core": {"ltl"},
-    "data": {"ltl", "core"},
-    "lowlevel": {"ltl", "core", "data"},
-    "detect": {"ltl", "core", "data"},
-    "experiments": {"ltl", "core", "data", "lowlevel", "detect"},
-    "cli": {"ltl", "core", "data", "lowlevel", "detect", "experiments"},
+    "base": set(),
+    "ltl": {"base"},
+    "core": {"base", "ltl"},
+    "data": {"base", "ltl", "core"},
+    "lowlevel": {"base", "ltl", "core", "data"},
+    "detect": {"base", "ltl", "core", "data"},
+    "experiments": {"base", "ltl", "core", "data", "lowlevel", "detect"},
+    "cli": {"base", "ltl", "core", "data", "lowlevel", "detect", "experiments"},
 }
 #: the detectors read logs, never nets or simulators: modules of allowed layers they must not use.
 DETECT_FORBIDDEN = {"nwnlib.core.nwn", "nwnlib.core.petri", "nwnlib.core.guidance",
@@ -54,6 +60,15 @@ def layer_of(module: str) -> str | None:
     return parts[1] if len(parts) > 1 else None
 
 
+def source(node: ast.ImportFrom, package: str) -> str:
+    """The dotted module a ``from ... import`` statement in ``package`` reads from (relative
+    imports resolved: ``from ..ltl import x`` in ``nwnlib.data`` is ``nwnlib.ltl``)."""
+    if not node.level:
+        return node.module or ""
+    base = package.split(".")[: len(package.split(".")) - node.level + 1]
+    return ".".join(base + ([node.module] if node.module else []))
+
+
 def imported(module: str, path: Path) -> set[str]:
     """The project modules named by ``path``'s import statements (resolved to dotted names,
     ``from x import y`` giving ``x.y`` when ``y`` is a module of the package)."""
@@ -64,11 +79,7 @@ def imported(module: str, path: Path) -> set[str]:
         if isinstance(node, ast.Import):
             out |= {a.name for a in node.names if a.name.split(".")[0] == "nwnlib"}
         elif isinstance(node, ast.ImportFrom):
-            if node.level:
-                base = package.split(".")[: len(package.split(".")) - node.level + 1]
-                src = ".".join(base + ([node.module] if node.module else []))
-            else:
-                src = node.module or ""
+            src = source(node, package)
             if src.split(".")[0] != "nwnlib":
                 continue
             subs = {f"{src}.{a.name}" for a in node.names} & set(known)
@@ -109,13 +120,107 @@ def test_the_layer_check_sees_relative_and_lazy_imports(tmp_path):
                                              "nwnlib.data.generate"}
 
 
+def stated_layers(doc: str) -> set[str]:
+    """The layers a layer's docstring says it may import: the layer names (``nwnlib.X``,
+    ``nwnlib.X.module`` or plain ``X`` in double backquotes) in its "Layer rule:" up to the first
+    ``;`` (what follows are the finer rules and what it never imports)."""
+    rule = doc.split("Layer rule:", 1)[1].split(";", 1)[0]
+    names = re.findall(r"``(?:nwnlib\.)?([a-z_]+)[a-z_.]*``", rule)
+    return {n for n in names if n in ALLOWED}
+
+
 def test_each_layer_says_what_it_may_import():
+    """Each layer's "Layer rule:" names exactly the layers below it that :data:`ALLOWED` (what
+    the import check enforces) lets it import; the floor may go unnamed (every layer may)."""
     for layer in ALLOWED:
-        init = PACKAGE / layer / "__init__.py"
         if layer == "cli":
             continue
-        doc = ast.get_docstring(ast.parse(init.read_text()))
+        doc = ast.get_docstring(ast.parse((PACKAGE / layer / "__init__.py").read_text()))
         assert doc and "Layer rule: " in doc, layer
+        assert stated_layers(doc) - {FLOOR} == ALLOWED[layer] - {FLOOR}, (layer, stated_layers(doc))
+    assert all(FLOOR in below for layer, below in ALLOWED.items() if layer != FLOOR)
+    assert ALLOWED[FLOOR] == set()
+    listed = re.findall(r"^``nwnlib\.([a-z_]+)``", nwnlib.__doc__, re.M)   # the package's table
+    assert listed == ["base", "ltl", "core", "data", "lowlevel", "detect", "experiments", "cli"]
+    assert set(listed) == set(ALLOWED)
+
+
+def test_the_rule_check_sees_a_wrong_docstring():
+    """A docstring naming a layer it may not import, or leaving one out, does not pass."""
+    right = "Data.\n\nLayer rule: imports ``nwnlib.ltl`` and ``nwnlib.core``; never ``nwnlib.detect``."
+    assert stated_layers(right) == ALLOWED["data"] - {FLOOR}
+    for wrong in ["Layer rule: imports ``nwnlib.ltl`` only; never torch.",
+                  "Layer rule: imports ``nwnlib.ltl``, ``nwnlib.core`` and ``nwnlib.detect.model``."]:
+        assert stated_layers(wrong) != ALLOWED["data"] - {FLOOR}, wrong
+
+
+def dotted(node: ast.expr) -> str | None:
+    """``a.b.c`` of a chain of names and attributes; None for anything else."""
+    if isinstance(node, ast.Name):
+        return node.id
+    if isinstance(node, ast.Attribute):
+        base = dotted(node.value)
+        return f"{base}.{node.attr}" if base else None
+    return None
+
+
+def private_uses(module: str, path: Path) -> set[str]:
+    """The private names of other project modules that ``path`` uses, as ``module._name``:
+    ``from X import _y`` and ``X._y`` on a project module it imported (dunders are public)."""
+    known = modules()
+    package = module if path.name == "__init__.py" else module.rpartition(".")[0]
+    tree = ast.parse(path.read_text())
+    names: dict[str, str] = {}   # local name -> the project module it is
+    out = set()
+
+    def private(name: str) -> bool:
+        return name.startswith("_") and not name.endswith("__")
+
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for a in node.names:
+                if a.name.split(".")[0] == "nwnlib":   # ``import nwnlib.x.y [as z]``
+                    names.update({a.asname: a.name} if a.asname else {"nwnlib": "nwnlib"})
+        elif isinstance(node, ast.ImportFrom):
+            src = source(node, package)
+            if src.split(".")[0] != "nwnlib":
+                continue
+            for a in node.names:
+                if f"{src}.{a.name}" in known:
+                    names[a.asname or a.name] = f"{src}.{a.name}"
+                elif private(a.name) and src != module:
+                    out.add(f"{src}.{a.name}")
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Attribute) and private(node.attr):
+            chain = dotted(node.value)
+            if chain is None or chain.split(".")[0] not in names:
+                continue
+            head, _, rest = chain.partition(".")
+            target = names[head] + (f".{rest}" if rest else "")
+            if target in known and target != module:
+                out.add(f"{target}.{node.attr}")
+    return out
+
+
+def test_no_module_uses_another_modules_private_names():
+    """A name another module needs is public (and documented), not reached for by its
+    underscore: ``from nwnlib.ltl.automaton import _natural_key`` was the pattern."""
+    found = {m: uses for m in MODULES if (uses := private_uses(m, MODULES[m]))}
+    assert not {m: u for m, u in found.items() if u}, "private names used across modules"
+
+
+def test_the_private_name_check_sees_imports_and_attributes(tmp_path):
+    f = tmp_path / "m.py"
+    f.write_text("from ..ltl.automaton import _natural_key, to_dfa\nfrom . import trajlog\n"
+                 "import nwnlib.core.env as envmod\nfrom ..data import outputs as o\n"
+                 "import nwnlib.core.petri\n"
+                 "def g():\n    return trajlog._x, envmod._PLACE_RE, o.__name__, o.check, _own\n"
+                 "def h():\n    return nwnlib.core.petri._y, nwnlib.core.petri.fire\n"
+                 "_own = 1\n")
+    assert private_uses("nwnlib.data.m", f) == {"nwnlib.ltl.automaton._natural_key",
+                                                "nwnlib.data.trajlog._x",
+                                                "nwnlib.core.env._PLACE_RE",
+                                                "nwnlib.core.petri._y"}
 
 
 def test_short_names_reach_every_module_of_the_layers():
@@ -143,17 +248,23 @@ def test_import_nwnlib_loads_nothing_else_of_the_project():
 
 
 @pytest.mark.parametrize("module", ["nwnlib.ltl", "nwnlib.core.env", "nwnlib.data.outputs",
-                                    "nwnlib.core.petri"])
+                                    "nwnlib.core.petri", "nwnlib.base.order",
+                                    "nwnlib.base.errors", "nwnlib.base.files"])
 def test_leaf_modules_import_nothing_of_the_project(module):
+    """... but the floor (and the floor's modules nothing at all)."""
     ours = {m for m in loaded_after(module) if m.startswith("nwnlib")}
     parents = {".".join(module.split(".")[:i]) for i in range(1, module.count(".") + 1)}
-    assert ours <= {module} | parents | {m for m in ours if m.startswith(module + ".")}, ours
+    floor = {m for m in ours if m.split(".")[:2] == ["nwnlib", FLOOR]} \
+        if layer_of(module) != FLOOR else set()
+    assert ours <= {module} | parents | floor | {m for m in ours if m.startswith(module + ".")}, ours
 
 
 def test_the_log_reader_loads_only_the_output_rule_of_the_project():
-    """``trajlog`` (what every detector imports to read a log) brings in ``outputs`` only."""
+    """``trajlog`` (what every detector imports to read a log) brings in ``outputs`` and the
+    floor's natural order and atomic writer only."""
     ours = {m for m in loaded_after("nwnlib.data.trajlog") if m.startswith("nwnlib")}
-    assert ours == {"nwnlib", "nwnlib.data", "nwnlib.data.trajlog", "nwnlib.data.outputs"}
+    assert ours == {"nwnlib", "nwnlib.data", "nwnlib.data.trajlog", "nwnlib.data.outputs",
+                    "nwnlib.base", "nwnlib.base.order", "nwnlib.base.files"}
 
 
 @pytest.mark.parametrize("module", ["nwnlib.ltl", "nwnlib.core.petri", "nwnlib.core.nwn",

@@ -110,10 +110,48 @@ def test_whatever_it_returns_classifies_its_runs_with_the_counts_it_reports(trac
     labels = data.draw(st.lists(st.sampled_from([0, 1]), min_size=len(traces), max_size=len(traces)))
     labels[0], labels[1] = 0, 1
     r = learn(traces, labels, max_error=0.45, validation=0, budget=5)
-    assert r.train == confusion(r.formula, traces, labels)
+    flagged = [not ltl.holds(r.formula, t) for t in traces]   # the exact semantics, trace by trace
+    pairs = list(zip(flagged, labels, strict=True))
+    assert (r.train.tp, r.train.fp, r.train.fn, r.train.tn) == (
+        pairs.count((True, 1)), pairs.count((True, 0)), pairs.count((False, 1)),
+        pairs.count((False, 0)))
     assert r.train.n == len(traces)
     assert ltl.parse(str(r.formula)) == r.formula and r.size == size(r.formula)
-    assert r.dfa_states == ltl.to_dfa(r.formula).n_states
+    assert r.dfa_states == len(_told_apart(r.formula, traces))
+
+
+def _told_apart(f, traces) -> list[list[frozenset[str]]]:
+    """Words that no DFA of ``f`` can leave in one state: the access words of ``to_dfa(f)``'s
+    states, each pair told apart by a suffix on which ``ltl.holds`` (the exact semantics, not the
+    automaton) gives the two words different verdicts; so any DFA of ``f`` has at least as many
+    states, and ``to_dfa(f)``, which has that many, agrees with ``holds`` on ``traces``."""
+    d = ltl.to_dfa(f)
+    assert [d.accepts(t) for t in traces] == [ltl.holds(f, t) for t in traces]
+    letters = [frozenset(p for k, p in enumerate(d.props) if m >> k & 1)
+               for m in range(1 << len(d.props))]
+
+    def verdict(word):   # the empty trace is no LTLf trace: rejected
+        return bool(word) and ltl.holds(f, word)
+
+    access, queue = {d.initial: []}, [d.initial]
+    for s in queue:
+        for w in letters:
+            if (t := d.step(s, w)) not in access:
+                access[t] = access[s] + [w]
+                queue.append(t)
+    for s, t in itertools.combinations(sorted(access), 2):
+        seen, frontier, suffix = {(s, t)}, [((s, t), [])], None
+        while frontier and suffix is None:
+            (a, b), u = frontier.pop(0)
+            if (a in d.accepting) != (b in d.accepting):
+                suffix = u
+            for w in letters:
+                if (nxt := (d.step(a, w), d.step(b, w))) not in seen:
+                    seen.add(nxt)
+                    frontier.append((nxt, u + [w]))
+        assert suffix is not None, f"states {s} and {t} of {f}'s DFA have the same language"
+        assert verdict(access[s] + suffix) != verdict(access[t] + suffix)
+    return list(access.values())
 
 
 def random_traces(rng: random.Random, n: int, props=("a", "b", "c", "d", "e"), lo=6, hi=14):

@@ -1,4 +1,4 @@
-"""The low-level simulator (DESIGN.md §8): OMPL planning, VMAS execution with the step barrier,
+"""The low-level simulator (docs/design.md §8): OMPL planning, VMAS execution with the step barrier,
 duration tables, failures, rendering, the VMAS scenario, the ``simulate`` command, and the
 generator's use of measured tables.
 

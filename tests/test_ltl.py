@@ -1,4 +1,4 @@
-"""Tests of ``nwnlib.ltl``: LTLf parser, semantics, minimal DFA, guards and monitor (DESIGN.md §3).
+"""Tests of ``nwnlib.ltl``: LTLf parser, semantics, minimal DFA, guards and monitor (docs/design.md §3).
 
 Oracles used here, all independent of the DFA construction: ASTs and error columns written out
 by hand; the literal semantics ``holds`` (itself checked against textbook dualities and hand
@@ -53,7 +53,7 @@ def tr(*letters: str) -> list[frozenset[str]]:
     return [frozenset(w.split()) for w in letters]
 
 
-# The paper's twelve missions: the normal and spurious one of six cases (DESIGN.md §3 table).
+# The paper's twelve missions: the normal and spurious one of six cases (docs/design.md §3 table).
 MISSIONS = {
     "forbidden_zone": "F(y8 & F(y7 & F y5)) & G(!y10 & !y9 & !y6)",
     "forbidden_zone/spurious": "F(y8 & F(y7 & F y5))",

@@ -70,7 +70,7 @@ from ltlf2dfa.ltlf2dfa import output2dot  # noqa: E402
 from ltlf2dfa.parser.ltlf import LTLfParser  # noqa: E402
 
 # -- the formulas ---------------------------------------------------------------------------
-# DESIGN.md §3, the paper's seven cases (low_level reuses the forbidden_zone normal mission).
+# docs/design.md §3, the paper's seven cases (low_level reuses the forbidden_zone normal mission).
 SEVEN_CASES = {
     "forbidden_zone-normal": "F(y8 & F(y7 & F y5)) & G(!y10 & !y9 & !y6)",
     "forbidden_zone-spurious": "F(y8 & F(y7 & F y5))",

@@ -97,6 +97,30 @@ def test_options_of_the_registry_are_learner_fields_and_mine_flags():
         assert set(searched(on)) - set(searched(off)) == {fam}
 
 
+
+def test_nwn_mine_says_which_families_its_flags_add():
+    """``nwn mine --help``'s description names the flag of every family that is off by default
+    (the registry's, so a new family's flag cannot be left out of it)."""
+    from nwnlib.cli import build_parser
+
+    (sub,) = [a for a in build_parser()._actions if a.dest == "command"]
+    desc = sub.choices["mine"].description
+    off = [f"--{f.option}" for f in pat.FAMILIES.values()
+           if f.option and not getattr(LearnParams(), f.option)]
+    assert off and all(flag in desc for flag in off), (off, desc)
+
+
+def test_atoms_and_propositions_are_in_the_floors_natural_order():
+    from nwnlib.base.order import natural_key
+
+    props = ["y10", "y2", "a", "y1"]
+    assert pat.show_atom(frozenset(props)) == "&".join(sorted(props, key=natural_key)) == \
+        "a&y1&y2&y10"
+    assert Traces.of([[set(props)]]).props == ("a", "y1", "y2", "y10")
+    assert sorted([frozenset({"y10"}), frozenset({"y2"}), frozenset({"a", "b"})],
+                  key=pat.atom_key) == [frozenset({"y2"}), frozenset({"y10"}), frozenset({"a", "b"})]
+
+
 @pytest.mark.parametrize("p, trace, want", [
     (shapes.Precedence.of("a", "b"), ["a", "b"], True),
     (shapes.Precedence.of("a", "b"), ["ab"], True),        # b where a first holds: allowed

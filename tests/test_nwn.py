@@ -1,7 +1,7 @@
 """Tests of :mod:`nwnlib.core.nwn`: robot nets, the spec net, the system net's GEF, guidance, policy.
 
 Oracles are independent of the module under test: the ShoppingMall's moves and durations are
-hand-typed from DESIGN.md §2; the GEF is re-implemented from its definition in DESIGN.md §4
+hand-typed from docs/design.md §2; the GEF is re-implemented from its definition in docs/design.md §4
 (``gef_oracle``: observation Y and capacity under ``post`` / ``renew``, then the DFA step), and
 the co-reachable set of the guided GEF is recomputed by brute force (exploration of the product
 with the oracle, then a backward fixpoint) on small teams. Hand cases on the mall (4 robots in
@@ -57,7 +57,7 @@ def mall_net(mission: str, sem: str, caps: tuple = ()) -> SystemNet:
     return SystemNet(ENV, mission, semantics=sem, capacity=dict(caps))
 
 
-# -- independent oracles (DESIGN.md §4) ---------------------------------------------------------
+# -- independent oracles (docs/design.md §4) ----------------------------------------------------
 def gef_oracle(env, dfa, semantics, caps, state, moves):
     """(enabled without guidance, Y, next state) of well-formed ``moves``, by the definition."""
     after = tuple({m.robot: m.target for m in moves}.get(r, p) for r, p in enumerate(state.places))
@@ -292,7 +292,7 @@ def test_gef_matches_oracle_on_random_states(sem, mission, places, data):
         assert after == s2 and (step.moves, step.observation, step.q_from, step.q_to) == (moves, y, q, s2.q)
 
 
-# -- guidance (DESIGN.md §4 "Dead ends") -------------------------------------------------------
+# -- guidance (docs/design.md §4 "Dead ends") --------------------------------------------------
 def test_guided_first_step_leaves_p9_for_p8_or_p10():
     guided, s0 = mall_net(MUTEX, "post"), mall_net(MUTEX, "post").initial_state()
     assert guided.guided and guided.guidance.startswith("on") and guided.coreachable(s0)

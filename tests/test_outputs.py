@@ -132,6 +132,79 @@ def test_a_failing_writer_leaves_no_temporary_file_and_no_new_folder(tmp_path):
     assert tree(tmp_path) == before
 
 
+
+def _write_file(path: Path) -> None:
+    outputs.write_file(path, outputs.GIF, lambda t: t.write_bytes(b"GIF89a new"), replace=True)
+
+
+def _write_text(path: Path) -> None:
+    outputs.write_text(path, "index,score,label\n", outputs.CSV_HEADERS("scores", "index,"),
+                       replace=True)
+
+
+def _write_dir(path: Path) -> None:
+    outputs.write_dir(path, DEMO, fill("new"), replace=True)
+
+
+def _floor(path: Path) -> None:
+    from nwnlib.base import files
+
+    files.write_atomic(path, lambda t: t.write_bytes(b"new"))
+
+
+def _floor_text(path: Path) -> None:
+    from nwnlib.base import files
+
+    files.write_text_atomic(path, "new")
+
+
+def _log(path: Path) -> None:
+    trajlog.write(trajlog.loads("r1(5):p9(y4),p6(y3)\n"), path)
+
+
+def _pnml(path: Path) -> None:
+    from nwnlib.core import petri
+
+    net = petri.PetriNet("n", ("p",), (), {}, {}, petri.Marking({"p": 1}))
+    petri.write_pnml(net, path)
+
+
+@pytest.mark.parametrize("write", [_floor, _floor_text, _write_file, _write_text, _write_dir, _log,
+                                   _pnml], ids=lambda w: w.__name__.strip("_"))
+def test_every_atomic_writer_leaves_no_temporary_when_the_rename_fails(write, tmp_path,
+                                                                      monkeypatch):
+    """The package's atomic writers (one file writer in :mod:`nwnlib.base.files`, the output
+    rule's file and folder writers on it): when renaming fails, the old output stands whole
+    and nothing else is left beside it (the folder writer's ``.NAME.XXXX.old`` aside too)."""
+    old = tmp_path / "out"
+    if write is _write_dir:
+        outputs.write_dir(old, DEMO, fill("old"))
+        monkeypatch.setattr(outputs, "_exchange", lambda a, b: False)   # the two-rename path
+    else:
+        old.write_bytes(b"GIF89a old" if write is _write_file else b"index,score,label\nold\n")
+    before = tree(tmp_path)
+
+    def replace_fails(src, dst):
+        raise OSError(28, "simulated: no space left on device")
+
+    monkeypatch.setattr(os, "replace", replace_fails)
+    with pytest.raises(OSError, match="simulated"):
+        write(old)
+    monkeypatch.undo()
+    assert tree(tmp_path) == before
+
+
+def test_a_failing_write_of_the_floor_writer_leaves_no_temporary(tmp_path):
+    """Text that cannot be encoded fails while writing: no temporary file, no new file."""
+    from nwnlib.base.files import write_text_atomic
+
+    with pytest.raises(UnicodeEncodeError):
+        write_text_atomic(tmp_path / "t.txt", "a lone surrogate \ud800")
+    assert tree(tmp_path) == {}
+    write_text_atomic(tmp_path / "t.txt", "whole\r\n")
+    assert tree(tmp_path) == {"t.txt": b"whole\r\n"}
+
+
 def test_checkpoints_are_recognised_by_their_format(tmp_path):
     torch.save({"format": "nwnlib-detector-1", "state_dict": {}}, tmp_path / "ours.pt")
     torch.save({"format": "someone-else", "state_dict": {}}, tmp_path / "theirs.pt")

@@ -4,7 +4,7 @@ The token game is checked on hand-built nets (expected markings written out by h
 export by a round trip through our reader and by a third-party consumer: pm4py imports the
 document and replays the same firing sequence with its own semantics, marking by marking. The
 nets under test are the ShoppingMall's robot net and the spec net of the paper's running mission
-``F(y1 & F(y2 & F y3))`` (DESIGN.md §4), plus small weighted nets.
+``F(y1 & F(y2 & F y3))`` (docs/design.md §4), plus small weighted nets.
 """
 
 from __future__ import annotations
@@ -144,7 +144,7 @@ def test_robot_net_walk(mall_robot_net):
     net = mall_robot_net
     walk = [between(net, "p9", "p6"), between(net, "p6", "p3"), between(net, "p3", "p4")]
     assert [m.as_dict() for m in fire_sequence(net, walk)] == [{"p6": 1}, {"p3": 1}, {"p4": 1}]
-    # from p9 only the moves to p6, p8, p10 (DESIGN.md §2) are enabled
+    # from p9 only the moves to p6, p8, p10 (docs/design.md §2) are enabled
     assert sorted(t.label for t in enabled(net, net.initial)) == ["p9->p10", "p9->p6", "p9->p8"]
 
 

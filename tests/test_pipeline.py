@@ -2,7 +2,8 @@
 (``nwn reproduce``, i.e. ``dvc repro`` with progress) at smoke scale in a copy of the working
 tree, interrupted by a Ctrl-C inside a stage and run again (it resumes: the finished stages are not
 run again), its outputs, nbval over the notebooks in that copy (where the pipeline's build/
-exists), and ``dvc status`` of the repository itself.
+exists), ``dvc status`` of the repository itself, and that every stage's deps hold every project
+module its notebook loads (recorded by :mod:`nwnlib.experiments.notebook` in the smoke graph).
 
 The smoke graph is the whole graph of ``dvc.yaml`` with ``scale: smoke``: every stage and every
 notebook runs, with few trajectories, 1 epoch and 2 simulator samples per move.
@@ -10,6 +11,7 @@ notebook runs, with few trajectories, 1 epoch and 2 simulator samples per move.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import os
@@ -25,6 +27,7 @@ import pytest
 import yaml
 
 from nwnlib.data.cases import CASES
+from nwnlib.experiments.notebook import MODULES_ENV
 
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
@@ -53,13 +56,60 @@ def copy_tree(dest: Path) -> Path:
     return dest
 
 
+LOADED = Path("build") / "loaded_modules"   # in the smoke copy: each stage's modules (MODULES_ENV)
+
+
+def stage_deps(root: Path) -> dict[str, tuple[list[str], str | None]]:
+    """Every stage of ``root``'s dvc.yaml as DVC resolves it (a foreach's items: ``train@case``):
+    its deps and its executed notebook (its output under build/notebooks/)."""
+    from dvc.repo import Repo
+
+    with contextlib.chdir(root), Repo(".") as repo:
+        return {st.name: ([d.def_path for d in st.deps],
+                          next((o.def_path for o in st.outs
+                                if o.def_path.startswith("build/notebooks/")), None))
+                for st in repo.index.stages}
+
+
+def uncovered(files: list[str], deps: list[str]) -> list[str]:
+    """The paths of ``files`` that neither ``deps`` nor a folder above them in ``deps`` hold."""
+    held = set(deps)
+    return [f for f in files if f not in held and not any(str(p) in held
+                                                           for p in Path(f).parents)]
+
+
+def undeclared(records: dict[str, dict], stages: dict[str, tuple[list[str], str | None]]
+               ) -> list[str]:
+    """One line per module a stage loaded (``records``: the runner's JSON by executed notebook)
+    that none of its deps holds."""
+    out = []
+    for name, (deps, executed) in stages.items():
+        modules = records.get(executed, {}).get("modules", {})
+        files = {f: m for m, f in modules.items()}
+        out += [f"{name}: {f} ({files[f]}) is loaded but not among its deps"
+                for f in uncovered(sorted(files), deps)]
+    return out
+
+
+def test_uncovered_accepts_a_file_or_a_folder_above_it():
+    assert uncovered(["nwnlib/ltl/syntax.py", "nwnlib/core/env.py", "nwnlib/core/nwn.py",
+                      "/elsewhere/nwnlib/x.py"], ["nwnlib/ltl", "nwnlib/core/nwn.py"]) == [
+        "nwnlib/core/env.py", "/elsewhere/nwnlib/x.py"]
+    stages = {"a": (["nwnlib/ltl"], "build/notebooks/a.ipynb"), "b": ([], None)}
+    records = {"build/notebooks/a.ipynb": {"modules": {"nwnlib.ltl.syntax": "nwnlib/ltl/syntax.py",
+                                                       "nwnlib": "nwnlib/__init__.py"}}}
+    assert undeclared(records, stages) == [
+        "a: nwnlib/__init__.py (nwnlib) is loaded but not among its deps"]
+
+
 INTERRUPTED = "train@forbidden_zone"   # the stage the Ctrl-C stops (after model, lowlevel, generate)
 
 
 def _reproduce(copy: Path, interrupt_at: str | None = None) -> tuple[int, str]:
     """``nwn reproduce`` in ``copy``: its exit status and output; with ``interrupt_at``, a
     Ctrl-C (SIGINT to its process group, as a terminal sends it) 2 s into that stage."""
-    proc = subprocess.Popen([str(BIN / "nwn"), "reproduce"], cwd=copy, env=_env(copy),
+    env = {**_env(copy), MODULES_ENV: str(copy / LOADED)}   # each stage's modules recorded
+    proc = subprocess.Popen([str(BIN / "nwn"), "reproduce"], cwd=copy, env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                             start_new_session=True)
     lines = []
@@ -83,6 +133,7 @@ def smoke_run(tmp_path_factory) -> tuple[Path, str, str]:
     params = yaml.safe_load((copy / "params.yaml").read_text())
     params["scale"] = "smoke"
     (copy / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    (copy / LOADED).mkdir(parents=True)
     rc, first = _reproduce(copy, INTERRUPTED)
     assert rc != 0 and "[10/" in first, first[-4000:]
     rc, resumed = _reproduce(copy)
@@ -116,6 +167,19 @@ def test_reproduce_shows_every_fits_epochs(smoke_run):
     assert "paper forbidden_zone: epoch 1/1" in resumed and "team recurrency: epoch 1/1" in resumed
     assert "conditioned: epoch 1/1" in resumed and "ablation onehot: epoch 1/1" in resumed
     assert "paper Dataset1 readme (1/" in resumed
+
+
+def test_every_stage_depends_on_every_module_it_loads(smoke_repo):
+    """Issue 27: ``dvc repro`` reruns a stage when its code changed only if each project module
+    its notebook loads (its kernel's ``sys.modules`` after the last cell, and the runner's) is a
+    dep, or a folder above it is. Every stage is recorded (each runs through the runner)."""
+    records = {f"build/notebooks/{f.stem}.ipynb": json.loads(f.read_text())
+               for f in (smoke_repo / LOADED).glob("*.json") if not f.name.startswith(".")}
+    stages = stage_deps(smoke_repo)
+    assert sorted(records) == sorted(nb for _, nb in stages.values()), sorted(records)
+    assert all("nwnlib/experiments/notebook.py" in r["modules"].values() for r in records.values())
+    problems = undeclared(records, stages)
+    assert not problems, "\n".join(problems)
 
 
 def test_smoke_repro_writes_table1_with_seven_cases(smoke_repo):
@@ -262,6 +326,61 @@ def test_dvc_lock_matches_the_committed_pipeline():
                          capture_output=True, text=True)
     assert run.returncode == 0, run.stderr
     assert committed_changes(json.loads(run.stdout)) == []
+
+
+def marked(status: dict, path: str) -> set[str]:
+    """The stages ``dvc status --json`` reports ``path``, or a folder above it, changed in."""
+    out = set()
+    for stage, entries in status.items():
+        for entry in entries:
+            changed = entry.get("changed deps", {}) if isinstance(entry, dict) else {}
+            if uncovered([path], [p for p, what in changed.items() if isinstance(what, str)]) == []:
+                out.add(stage)
+    return out
+
+
+ALL_STAGES = "*"
+# a module edited -> (stages that load it, some stages that do not), as the smoke graph records
+EDITED = {
+    "nwnlib/experiments/config.py": (ALL_STAGES, []),   # params.yaml as dataclasses: all of them
+    # the detector families behind one interface: whatever fits or reads a checkpoint
+    "nwnlib/detect/team.py": ([*(f"train@{c}" for c in CASES), *(f"team@{c}" for c in CASES),
+                               "published", "published_team", "beyond", "report"],
+                              ["model", "lowlevel", *(f"generate@{c}" for c in CASES)]),
+    # the simulators: the low-level stage only
+    "nwnlib/lowlevel/planner.py": (["lowlevel"], ["model", "table1",
+                                                  *(f"generate@{c}" for c in CASES),
+                                                  *(f"train@{c}" for c in CASES)]),
+}
+
+
+def test_editing_a_module_marks_the_stages_that_load_it(tmp_path):
+    """``dvc status`` before and after editing modules in a copy of the tree (no stage runs):
+    each stage that loads one is marked (changed deps: the file or a folder above it), a stage
+    that does not is not. Before and after, not a clean status: dvc.lock may lag dvc.yaml."""
+    copy = copy_tree(tmp_path / "repo")
+
+    def status() -> dict:
+        run = subprocess.run([str(BIN / "dvc"), "status", "--json"], cwd=copy, env=_env(copy),
+                             capture_output=True, text=True)
+        assert run.returncode == 0, run.stderr
+        return json.loads(run.stdout or "{}")
+
+    stages = stage_deps(copy)
+    before = status()
+    for module in EDITED:
+        with (copy / module).open("a") as f:
+            f.write("\n# edited\n")
+    after = status()
+    for module, (loads, skips) in EDITED.items():
+        loads = set(stages) if loads == ALL_STAGES else set(loads)
+        assert loads <= set(stages) and set(skips) <= set(stages), module
+        now = marked(after, module)
+        assert loads <= now, (module, "not marked:", sorted(loads - now))
+        assert not now & set(skips), (module, "marked, not loading it:", sorted(now & set(skips)))
+        was = marked(before, module)   # where dvc.lock is up to date: exactly those depending
+        depending = {s for s, (deps, _) in stages.items() if not uncovered([module], deps)}
+        assert now - was == depending - was, module
 
 
 def test_ablation_run_trains_at_most_ablation_epochs_and_reuses_the_configured_layers(tmp_path):

@@ -18,7 +18,7 @@ from hypothesis import strategies as st
 from nwnlib.cli import main
 from nwnlib.data.generate import generate
 from nwnlib.data.trajlog import Action, Duration, loads, write_dataset
-from nwnlib.detect import detectors, team, train
+from nwnlib.detect import detectors, families, team, train
 from nwnlib.detect.detector_params import CONFIGS, TeamConfig, TrainConfig
 from nwnlib.detect.state import StateVocabulary, encode_states, feature_width, state_features
 
@@ -151,7 +151,17 @@ def test_metrics_are_scikit_learns_and_equal_the_rank_statistic(pairs):
 
 
 def test_registry_names_every_configuration():
-    assert set(detectors.NAMES) == set(CONFIGS) | {"team"}
+    # the paper's model, its five ablations of Table II (params.yaml ablation.configs) and the team
+    # detector, written out: what each name trains, read through config_of
+    assert sorted(detectors.NAMES) == ["increased_heads", "mean_pool", "onehot", "paper", "raw",
+                                       "reduced_heads", "team"]
+    paper = detectors.config_of("paper")
+    assert (paper.encoding, paper.pool, paper.heads, paper.layers) == ("learned", "max", 4, 2)
+    assert {n: dataclasses.asdict(detectors.config_of(n)).items() - dataclasses.asdict(paper).items()
+            for n in ("onehot", "raw", "mean_pool", "reduced_heads", "increased_heads")} == {
+        "onehot": {("encoding", "onehot")}, "raw": {("encoding", "raw")},
+        "mean_pool": {("pool", "mean")}, "reduced_heads": {("heads", 1), ("layers", 1)},
+        "increased_heads": {("heads", 128)}}
     assert isinstance(detectors.config_of("team"), TeamConfig)
     with pytest.raises(KeyError, match="unknown detector configuration 'gru'"):
         detectors.config_of("gru")
@@ -163,14 +173,14 @@ def test_bad_input_is_a_clear_error(small, tmp_path):
     path = tmp_path / "team.pt"
     detectors.save(path, r)
     with pytest.raises(ValueError, match="a team detector checkpoint, not the paper detector's"):
-        train.load_checkpoint(path)
+        families.get("paper").load(path)
     paper = train.fit(trajs, y, dataclasses.replace(CONFIGS["paper"], d_model=16, heads=2, ff=16,
                                                     head_hidden=8, layers=1),
                       TrainConfig(epochs=1, threads=1))
     ppath = tmp_path / "paper.pt"
     train.save_checkpoint(ppath, paper)
     with pytest.raises(ValueError, match="not a team detector checkpoint .format 'nwnlib-detector-1'"):
-        team.load_checkpoint(ppath)
+        families.get("team").load(ppath)
     assert detectors.load(ppath).family == "paper"
     bad = loads("r1(5):p9(y4),p11(y11)\n\n")
     with pytest.raises(ValueError, match=r"trajectory 0, step 0: place p11 .* not a place of the detector"):

@@ -1,4 +1,5 @@
-"""Tests of ``nwnlib.data.trajlog``: the authors' trajectory log and the dataset directory (DESIGN.md §5).
+"""Tests of ``nwnlib.data.trajlog``: the authors' trajectory log and the dataset directory
+(docs/design.md §5).
 
 The samples under ``tests/data/authors/`` are unchanged excerpts of the authors' published logs
 (provenance in ``tests/data/README.md``); the full files are the repository's vendored copies
@@ -267,7 +268,7 @@ def test_non_utf8_file_is_an_error_naming_it(tmp_path):
 
 
 def test_non_utf8_file_error_names_line_and_column(tmp_path):
-    f = _non_utf8_file(tmp_path)  # DESIGN.md §5: the error names the file, line and column
+    f = _non_utf8_file(tmp_path)  # docs/design.md §5: the error names the file, line and column
     with pytest.raises(TrajlogError) as info:
         trajlog.read(f)
     assert (info.value.line, info.value.column) == (3, 11)

@@ -1,4 +1,4 @@
-"""The environment and the nets (paper §III-A/B, DESIGN.md §2 and §4).
+"""The environment and the nets (paper §III-A/B, docs/design.md §2 and §4).
 
 ``env`` (places, labels, moves with durations, capacities, the team; YAML files), ``petri``
 (place/transition nets as immutable data, firing as a pure function, PNML), ``nwn`` (robot nets,

@@ -1,4 +1,4 @@
-"""Environments: labelled places, moves with durations, capacities, the team (DESIGN.md §2).
+"""Environments: labelled places, moves with durations, capacities, the team (docs/design.md §2).
 
 The environment is what the paper's robot nets are built from (paper §III-A, Table I): a finite set
 of places of a cell decomposition, each carrying atomic propositions (labels), a directed adjacency
@@ -39,6 +39,8 @@ from typing import Any
 
 import yaml
 
+from ..base.errors import LocatedError
+
 __all__ = [
     "EnvFileError",
     "Environment",
@@ -55,17 +57,13 @@ __all__ = [
 
 SHIPPED_DIR = Path(__file__).parents[1] / "environments"  # nwnlib/environments
 _PLACE_RE = re.compile(r"p(0|[1-9][0-9]*)")
-_ROBOT_RE = re.compile(r"r(0|[1-9][0-9]*)")
 _LABEL_RE = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
-_KEYWORDS = {"true", "false", "F", "G", "X", "N", "U", "R"}  # LTLf reserved words (DESIGN.md §3)
+_KEYWORDS = {"true", "false", "F", "G", "X", "N", "U", "R"}  # LTLf reserved words (docs/design.md §3)
 
 
-class EnvFileError(ValueError):
-    """A malformed environment: ``str(err)`` is ``"<file>: <key path>: <what was expected>"``."""
-
-    def __init__(self, source: str, key: str, message: str):
-        self.source, self.key, self.message = source, key, message
-        super().__init__(f"{source}: {key}: {message}" if key else f"{source}: {message}")
+#: a malformed environment: ``str(err)`` is ``"<file>: <key path>: <what was expected>"`` (the
+#: package's one located error, :class:`nwnlib.base.errors.LocatedError`).
+EnvFileError = LocatedError
 
 
 @dataclass(frozen=True)

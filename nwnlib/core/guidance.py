@@ -1,6 +1,6 @@
-"""Guidance: the product states from which the mission can still be completed (DESIGN.md §4).
+"""Guidance: the product states from which the mission can still be completed (docs/design.md §4).
 
-A DFA state that is not a trap can still be hopeless *in this environment* (DESIGN.md §4 "Dead
+A DFA state that is not a trap can still be hopeless *in this environment* (docs/design.md §4 "Dead
 ends"). With guidance the GEF of :class:`~nwnlib.core.nwn.SystemNet` also requires that a step
 lead to a product state (team configuration, DFA state) from which ``p_end`` stays reachable.
 For identical robots a configuration is a multiset of places, so the **configuration graph**

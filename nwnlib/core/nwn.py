@@ -1,4 +1,4 @@
-"""Nets-within-Nets: robot nets, the specification net, the system net and its GEF (DESIGN.md §4).
+"""Nets-within-Nets: robot nets, the specification net, the system net and its GEF (docs/design.md §4).
 
 Paper §III-A/B (after Hustiu et al., arXiv 2304.08772). Tokens of the system net are nets: one
 *robot net* per robot (a state machine over the environment's places, one token, a transition per
@@ -19,11 +19,11 @@ under one of two observation semantics (used by generator and monitor alike):
   capacity (sources are not freed).
 
 With ``guided=True`` the GEF also requires that the step lead to a product state (team
-configuration, DFA state) from which ``p_end`` stays reachable (DESIGN.md §4 "Dead ends"): the
+configuration, DFA state) from which ``p_end`` stays reachable (docs/design.md §4 "Dead ends"): the
 co-reachable set of :mod:`nwnlib.core.guidance`. Where the configuration graph exceeds
 ``max_product_edges`` the net falls back to trap avoidance and says so in ``guidance``.
 
-The policy (``SystemNet.sample``) is the randomized backtracking search of DESIGN.md §4: draw k
+The policy (``SystemNet.sample``) is the randomized backtracking search of docs/design.md §4: draw k
 uniformly in 1..N and a random k-subset, depth-first search over the movers' moves in random
 order with pruning (full places; destinations whose labels falsify every guard), first valid
 macro-transition wins; on failure redraw. It never enumerates all combinations.

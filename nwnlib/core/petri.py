@@ -1,23 +1,25 @@
 """Place/transition nets: immutable structure, firing as a pure function, PNML (paper §III-A).
 
-The robot nets and the specification net of the Nets-within-Nets model (DESIGN.md §4) are P/T
+The robot nets and the specification net of the Nets-within-Nets model (docs/design.md §4) are P/T
 nets; this module holds what they share, in the style of pm4py's ``obj.py``/``semantics.py``:
 ``PetriNet`` is immutable data, ``enabled``/``fire`` compute, ``Marking`` is hashable. Nets
 export to and import from PNML (the ISO/IEC 15909-2 P/T grammar) so Renew, pm4py or other tools
 open them; each transition's ``data`` (a move's duration, a guard's cube) travels in a
-``toolspecific`` element of tool ``nwnlib``. This module imports nothing else of the project.
+``toolspecific`` element of tool ``nwnlib``. This module imports nothing else of the project but
+the floor's atomic writer (:mod:`nwnlib.base.files`).
 """
 
 from __future__ import annotations
 
 import os
 import re
-import tempfile
 import xml.etree.ElementTree as ET
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
+
+from ..base.files import write_text_atomic
 
 __all__ = [
     "Marking", "NotEnabledError", "PNMLError", "PetriNet", "Transition", "enabled", "fire",
@@ -341,17 +343,8 @@ def from_pnml(text: str, source: str = "<pnml>") -> PetriNet:
 
 
 def write_pnml(net: PetriNet, path: str | os.PathLike) -> None:
-    """Write the net's PNML atomically (temp file + rename)."""
-    p = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(to_pnml(net))
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, p)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    """Write the net's PNML atomically (temp file + rename, :mod:`nwnlib.base.files`)."""
+    write_text_atomic(path, to_pnml(net))
 
 
 def read_pnml(path: str | os.PathLike) -> PetriNet:

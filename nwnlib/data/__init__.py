@@ -1,4 +1,4 @@
-"""Logs and datasets (paper §III-B/C, DESIGN.md §3 and §5).
+"""Logs and datasets (paper §III-B/C, docs/design.md §3 and §5).
 
 ``trajlog`` (the authors' trajectory log format and the dataset directory), ``cases`` (the
 paper's seven cases), ``durations`` (duration tables), ``generate`` (random-policy simulation of

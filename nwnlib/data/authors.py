@@ -5,7 +5,7 @@ their provenance in ``data/authors/README.md``) come with labels as index ranges
 ``data/authors/NOTES.md`` lists them per file. :data:`PRESETS` holds those ranges
 (0-based, end exclusive, in file order). Slow and fast segments run the normal mission with
 other durations: execution anomalies, labelled spurious (1) here as in the paper.
-:func:`build` turns a log and its segments into a dataset directory (DESIGN.md §5).
+:func:`build` turns a log and its segments into a dataset directory (docs/design.md §5).
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ MISSIONS = {
 }
 
 #: the environment of the published files, and the observation semantics of the authors' Renew
-#: nets (a label is observed again when a robot stays: DESIGN.md §4).
+#: nets (a label is observed again when a robot stays: docs/design.md §4).
 ENVIRONMENT, SEMANTICS = "shopping_mall", "renew"
 
 Segment = tuple[int, int, int, str]  # start, end (exclusive), label, name

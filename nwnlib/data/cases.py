@@ -1,12 +1,12 @@
-"""The registry of the paper's seven cases (Table "LTL formulas"; DESIGN.md §3).
+"""The registry of the paper's seven cases (Table "LTL formulas"; docs/design.md §3).
 
 Each case pairs a normal mission with a spurious one on the ShoppingMall. Six are mission
 cases: spurious runs come from the spurious mission and are labelled by the exact monitor
 against the normal mission. ``low_level`` runs the forbidden-zone normal mission throughout; its
-spurious runs differ in execution (slow or fast robots, crowded places; DESIGN.md §8).
+spurious runs differ in execution (slow or fast robots, crowded places; docs/design.md §8).
 
 The paper writes recurrency as φ∧φ∧φ, which in LTL is just φ; the nested three-round form here is
-what the case means (DESIGN.md §3).
+what the case means (docs/design.md §3).
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Duration tables: per directed move, the measured durations the generator samples from.
 
-The low-level simulator (paper §III-C, DESIGN.md §8) measures each directed move of an
+The low-level simulator (paper §III-C, docs/design.md §8) measures each directed move of an
 environment repeatedly and stores a table; the generator draws each action's duration from the
 samples of its move (seeded). The file is JSON::
 
@@ -24,17 +24,15 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Any
 
+from ..base.errors import LocatedError
 from . import outputs
 
 __all__ = ["DurationTable", "DurationTableError", "MoveDurations", "load", "save"]
 
 
-class DurationTableError(ValueError):
-    """A malformed duration table: ``str(err)`` is ``"<file>: <key path>: <what was expected>"``."""
-
-    def __init__(self, source: str, key: str, message: str):
-        self.source, self.key = source, key
-        super().__init__(f"{source}: {key}: {message}" if key else f"{source}: {message}")
+class DurationTableError(LocatedError):
+    """A malformed duration table: ``str(err)`` is ``"<file>: <key path>: <what was expected>"``
+    (the located error of :mod:`nwnlib.base.errors`)."""
 
 
 @dataclass(frozen=True)

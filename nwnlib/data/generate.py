@@ -1,6 +1,6 @@
 """The dataset generator: random-policy simulation of the NWN with exact labels (paper §III-B/C).
 
-``generate(case, n, seed)`` produces a balanced dataset of the case (DESIGN.md §3, §5):
+``generate(case, n, seed)`` produces a balanced dataset of the case (docs/design.md §3, §5):
 
 * **normal** runs simulate the system net of the normal mission until ``p_end`` is marked;
 * **spurious** runs (mission cases) simulate the spurious mission and are labelled by the exact
@@ -30,7 +30,7 @@ from __future__ import annotations
 import hashlib
 import random
 from collections import Counter
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Iterator, Mapping
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -433,8 +433,3 @@ def _progress(total: int, name: str, enabled: bool):
     from tqdm import tqdm
 
     return tqdm(total=total, desc=name, unit="run", leave=False)
-
-
-def describe(labels: Sequence[Mapping[str, Any]]) -> dict[str, int]:
-    """Counts of label rows per variant."""
-    return dict(Counter(r["variant"] for r in labels))

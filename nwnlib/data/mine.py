@@ -1,7 +1,7 @@
 """Mining a dataset's mission: the log layer over :mod:`nwnlib.ltl.learn` (``nwn mine``).
 
 A dataset directory (or any log with 0/1 labels) becomes observation traces — the per-step
-label sets the exact monitor reads (DESIGN.md §4), under ``post`` or ``renew`` semantics, from
+label sets the exact monitor reads (docs/design.md §4), under ``post`` or ``renew`` semantics, from
 the environment's start configuration (``meta.json``'s ``team_start`` when it has one) — and the
 learner returns a formula. Its detector is the project's exact monitor on that formula: it
 explains every flag by the formula and the step at which the run left its language.

@@ -15,7 +15,8 @@ write fails.
 
 Each kind recognises its own outputs from their contents (:attr:`Kind.recognise`); the kinds of
 the package's formats live beside the formats (``trajlog.DATASET``, ``durations.TABLE``, ...),
-the small ones of the command line here. This module imports nothing else of the project.
+the small ones of the command line here. This module imports nothing else of the project but
+the floor's atomic file writer (:func:`nwnlib.base.files.write_atomic`).
 """
 
 from __future__ import annotations
@@ -31,6 +32,8 @@ import zipfile
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
+
+from ..base.files import creation_mode, write_atomic
 
 __all__ = ["CSV_HEADERS", "CHECKPOINT", "GIF", "JSON_WITH", "Kind", "OutputError", "check",
            "write_dir", "write_file", "write_text"]
@@ -173,12 +176,6 @@ def _parents(p: Path) -> Iterator[None]:
         raise
 
 
-def _umask() -> int:
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
-
-
 def write_file(path: str | os.PathLike, kind: Kind, write: Callable[[Path], None], *,
                replace: bool = False, tmp_name: str | None = None) -> Path:
     """Check ``path`` (:func:`check`), let ``write`` write a temporary sibling, and rename it to
@@ -194,17 +191,9 @@ def write_file(path: str | os.PathLike, kind: Kind, write: Callable[[Path], None
     """
     p = check(path, kind, replace=replace)
     with _parents(p):
-        # a private folder beside the output holds the temporary file: nothing of anyone else's
-        # can stand at its name, and it is on the output's file system (one rename)
-        folder = Path(tempfile.mkdtemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent))
-        tmp = folder / (tmp_name or p.name)
-        try:
-            write(tmp)
-            os.chmod(tmp, 0o666 & ~_umask())   # give what open() would
-            check(p, kind, replace=replace)   # nothing else appeared there meanwhile
-            os.replace(tmp, p)
-        finally:
-            shutil.rmtree(folder, ignore_errors=True)
+        # the temporary file lies in a private folder beside the output (the floor's writer);
+        # just before the rename, nothing else may have appeared at the output's path
+        write_atomic(p, write, tmp_name=tmp_name, before_rename=lambda: check(p, kind, replace=replace))
     return p
 
 
@@ -253,7 +242,7 @@ def write_dir(path: str | os.PathLike, kind: Kind, fill: Callable[[Path], None],
     with _parents(p):
         tmp = Path(tempfile.mkdtemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent))
         try:
-            os.chmod(tmp, 0o777 & ~_umask())   # mkdtemp makes 0700; give what mkdir() would
+            os.chmod(tmp, creation_mode(directory=True))   # mkdtemp makes 0700; give mkdir()'s
             fill(tmp)
             check(p, kind, replace=replace)
             if not p.exists():
@@ -264,20 +253,25 @@ def write_dir(path: str | os.PathLike, kind: Kind, fill: Callable[[Path], None],
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)
             raise
-        shutil.rmtree(tmp, ignore_errors=True)   # now the old output
+        shutil.rmtree(tmp, ignore_errors=True)   # the old output, after an exchange
     return p
 
 
 def _swap_aside(new: Path, target: Path) -> None:
-    """Two renames: ``target`` into ``new``'s place as ``new/../.old``, ``new`` to ``target``;
-    the old one comes back if the second rename fails. Afterwards ``new`` holds the old output."""
+    """Two renames: ``target`` into a private folder ``.NAME.XXXX.old`` beside it, ``new`` to
+    ``target``; the old one comes back if the second rename fails, and is removed once the new
+    one stands. The folder aside is removed on every failure too (kept, holding the old output,
+    only if that could not be put back)."""
     aside = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".old", dir=target.parent))
-    os.replace(target, aside / target.name)
     try:
-        os.replace(new, target)
+        os.replace(target, aside / target.name)
+        try:
+            os.replace(new, target)
+        except BaseException:
+            os.replace(aside / target.name, target)
+            raise
     except BaseException:
-        os.replace(aside / target.name, target)
-        aside.rmdir()
+        with contextlib.suppress(OSError):
+            aside.rmdir()
         raise
-    os.replace(aside / target.name, new)
-    aside.rmdir()
+    shutil.rmtree(aside, ignore_errors=True)

@@ -1,4 +1,4 @@
-"""Replay validator: is each logged trajectory a run of the NWN model? (DESIGN.md §4, §5)
+"""Replay validator: is each logged trajectory a run of the NWN model? (docs/design.md §4, §5)
 
 Every step of a trajectory must be an enabled macro-transition of the system net of the given
 environment and mission, without the dead-end guidance: each action moves a robot along its

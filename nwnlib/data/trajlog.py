@@ -1,4 +1,4 @@
-"""The trajectory log of the paper's authors and the dataset directory (DESIGN.md §5).
+"""The trajectory log of the paper's authors and the dataset directory (docs/design.md §5).
 
 A log is UTF-8 text: one line per high-level step (one firing of the system net, paper §III-B),
 the step's actions joined by ``-``, trajectories separated by an empty line. An action is::
@@ -14,7 +14,8 @@ written back byte for byte (``5`` stays ``5``, ``4.20`` stays ``4.20``). Label s
 natural order (``y2,y10``). A dataset directory holds ``trajectories.txt``, ``labels.csv``
 (columns ``index,label`` required) and ``meta.json``; it is written atomically as a whole.
 
-This module imports nothing else of the project but :mod:`nwnlib.data.outputs` (DESIGN.md §10).
+This module imports nothing else of the project but :mod:`nwnlib.data.outputs` and the floor
+:mod:`nwnlib.base` (natural order, atomic writes; docs/design.md §10).
 """
 
 from __future__ import annotations
@@ -28,7 +29,6 @@ import math
 import numbers
 import os
 import re
-import tempfile
 import zlib
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
@@ -36,6 +36,8 @@ from decimal import Decimal
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NamedTuple
 
+from ..base.files import write_text_atomic
+from ..base.order import natural_key
 from . import outputs
 
 if TYPE_CHECKING:  # pandas is imported lazily: reading a log does not need it
@@ -463,12 +465,7 @@ def _format_labels(labels: frozenset[str]) -> str:
     bad = [y for y in labels if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", y)]
     if bad:
         raise ValueError(f"label {bad[0]!r} is not a proposition name [A-Za-z_][A-Za-z0-9_]*")
-    return ",".join(sorted(labels, key=_natural_key))
-
-
-def _natural_key(label: str) -> tuple[str, int, str]:
-    m = re.fullmatch(r"(.*?)([0-9]+)", label)
-    return (m.group(1), int(m.group(2)), label) if m else (label, -1, label)
+    return ",".join(sorted(labels, key=natural_key))
 
 
 def format_action(a: Action) -> str:
@@ -504,31 +501,10 @@ def write(trajectories: Iterable[Sequence[Sequence[Action]]], path: str | os.Pat
     write_text_atomic(path, dumps(trajectories))
 
 
-def _umask() -> int:
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
-
-
-def write_text_atomic(path: str | os.PathLike, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file in the same folder and a rename, so a
-    reader never sees a half-written file."""
-    p = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent or ".")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
-            fh.write(text)
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give what open() would
-        os.replace(tmp, p)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 # -- observations ----------------------------------------------------------------------------
 def observations(trajectory: Sequence[Sequence[Action]], start: dict[int, frozenset[str]],
                  semantics: str = "post") -> list[frozenset[str]]:
-    """The observation trace of a logged trajectory (DESIGN.md §4), from the labels of every
+    """The observation trace of a logged trajectory (docs/design.md §4), from the labels of every
     robot's start place (``start``: robot id -> labels) and the actions' labels:
     ``post`` — labels of every robot's place after the step; ``renew`` — labels of every
     robot's place before the step plus the movers' destinations.

@@ -1,12 +1,13 @@
-"""Detectors and what explains them (paper §III-D/E, §IV; DESIGN.md §6 and §7).
+"""Detectors and what explains them (paper §III-D/E, §IV; docs/design.md §6 and §7).
 
 ``encoding`` (one token per action), ``model`` (the Transformer), ``detector_params`` (its
 configurations), ``train`` (fitting, early stopping, evaluation, checkpoints), ``baselines``
 (the exact monitor and a bag of transitions), ``attribution`` and ``localise`` (which step
 a flag comes from), ``oracle`` (the likelihood-ratio reference of the generator's timing),
 ``conditioned`` (a detector conditioned on the mission), ``state`` and ``team`` (the team detector:
-step tokens of the team's state and timing, a GRU), ``detectors`` (both families behind one
-interface), ``progress`` (a fit's epochs as lines or a bar).
+step tokens of the team's state and timing, a GRU), ``families`` (the registry of detector
+families: what each plugs into ``train``'s one recipe, ``prepare`` / ``run``), ``detectors``
+(every family behind one interface), ``progress`` (a fit's epochs as lines or a bar).
 
 Layer rule: imports ``nwnlib.ltl``, ``nwnlib.core.env`` and the log side of ``nwnlib.data``
 (``trajlog``, ``cases``, ``durations``, ``authors``); the detectors work on logs, never on nets

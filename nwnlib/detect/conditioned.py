@@ -12,8 +12,6 @@ with the same seed), so test sets are comparable.
 
 from __future__ import annotations
 
-import random
-import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -24,7 +22,6 @@ from torch import nn
 
 from .. import ltl
 from ..data.trajlog import Trajectory
-from . import progress as progress_
 from . import train
 from .detector_params import ModelConfig, TrainConfig
 from .encoding import Batch, Vocabulary, encode, sinusoidal
@@ -208,30 +205,35 @@ def predict(model: ConditionedDetector, trajectories: Sequence[Trajectory],
     return out
 
 
+def recipe(missions: Sequence[str], split: train.Split) -> train.Recipe:
+    """The conditioned detector in the shared fit (``train.prepare``): the paper's vocabulary,
+    a :class:`MissionVocabulary` of the training split's missions in the model, lengths and
+    batches with each run's mission (``missions[i]`` is trajectory i's).
+
+    >>> r = recipe(["F y1", "G !y2"], train.Split((0,), (1,), ()))
+    >>> r.lengths([((1, 2),), ((3,),)])   # actions + formula tokens (F y1: 2, G ! y2: 3)
+    [4, 4]
+    """
+    def model(config: ModelConfig, vocab: Vocabulary) -> ConditionedDetector:
+        return ConditionedDetector(config, vocab,
+                                   MissionVocabulary.fit([missions[i] for i in split.train]))
+
+    def lengths(trajectories):
+        return _lengths(trajectories, missions)
+
+    def encode(trajectories, groups, vocab, lengths, model):
+        return _encoded(trajectories, missions, groups, vocab, model.missions, lengths,
+                        model.config.heads)
+
+    return train.Recipe(train.PAPER.vocabulary, model, lengths, encode)
+
+
 def fit(trajectories: Sequence[Trajectory], y: Sequence[int], missions: Sequence[str],
         split: train.Split, config: ModelConfig, tc: TrainConfig,
         progress: bool | str = False) -> ConditionedResult:
     """Train on ``split.train`` with early stopping on the validation loss and the threshold
-    fitted on ``split.val`` (as ``train.fit``); ``missions[i]`` is trajectory i's mission."""
-    t0 = time.perf_counter()
-    train._deterministic(tc.seed, tc.threads)
-    vocab = Vocabulary.fit([trajectories[i] for i in split.train])
-    mvocab = MissionVocabulary.fit([missions[i] for i in split.train])
-    model = ConditionedDetector(config, vocab, mvocab)
-    opt = torch.optim.Adam(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
-    loss_fn = nn.BCEWithLogitsLoss()
-    y_t = torch.tensor([float(v) for v in y])
-    lengths = _lengths(trajectories, missions)
-    rng = random.Random(tc.seed)
-    batches = _encoded(trajectories, missions, train._batches(split.train, lengths, tc.batch_size,
-                                                              rng), vocab, mvocab, lengths,
-                       config.heads)
-    val = [p for _, parts in _encoded(trajectories, missions, train._batches(
-        split.val, lengths, tc.batch_size, random.Random(0)), vocab, mvocab, lengths, config.heads)
-        for p in parts]
-    vocab.unknown.clear()
-    val_y = np.array([y[i] for part, _ in val for i in part])
-    history, best_epoch, val_p = train._optimise(model, opt, loss_fn, y_t, batches, val, val_y, tc,
-                                                 rng, progress_.epochs(tc.epochs, progress))
-    return ConditionedResult(model, vocab, train.best_threshold(val_y, val_p), history, best_epoch,
-                             time.perf_counter() - t0)
+    fitted on ``split.val`` (``train.run`` of ``train.prepare`` with :func:`recipe`);
+    ``missions[i]`` is trajectory i's mission."""
+    r = train.run(train.prepare(recipe(missions, split), trajectories, y, config, tc, split,
+                                progress))
+    return ConditionedResult(r.model, r.vocab, r.threshold, r.history, r.best_epoch, r.seconds)

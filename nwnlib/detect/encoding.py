@@ -1,4 +1,4 @@
-"""Action-token encoding of trajectories (paper §III-D, DESIGN.md §6).
+"""Action-token encoding of trajectories (paper §III-D, docs/design.md §6).
 
 One token per action, in log order. The token of the paper is::
 
@@ -40,7 +40,7 @@ EMBED = 32  # width of the robot, place and step embeddings
 
 
 def token_layout(n_labels: int) -> dict[str, slice]:
-    """The named fields of a token, in order (the paper's layout; DESIGN.md §6).
+    """The named fields of a token, in order (the paper's layout; docs/design.md §6).
 
     >>> {k: (s.start, s.stop) for k, s in token_layout(10).items()}["duration"]
     (106, 108)
@@ -57,9 +57,22 @@ def token_layout(n_labels: int) -> dict[str, slice]:
 TOKEN_LAYOUT = token_layout(10)  # the ShoppingMall's 10 labels: 140 wide
 
 
-def token_width(n_labels: int) -> int:
-    """Width of a token for ``n_labels`` labels (140 for 10)."""
-    return 3 * EMBED + n_labels + 2 + EMBED
+def token_width(n_labels: int, encoding: str = "learned", n_robots: int = 0,
+                n_places: int = 0) -> int:
+    """Width of a token for ``n_labels`` labels under ``encoding`` (the model's projection
+    input; ``learned``: :func:`token_layout`'s, 140 for 10 labels). ``onehot`` needs the
+    vocabulary's ``n_robots`` and ``n_places`` (each one-hot with the unknown id).
+
+    >>> token_width(10), token_width(3, "onehot", n_robots=1, n_places=3), token_width(3, "raw")
+    (140, 47, 7)
+    """
+    if encoding == "learned":   # robot, start and end place embeddings; labels; sin/cos; step
+        return list(token_layout(n_labels).values())[-1].stop
+    if encoding == "onehot":    # the ids one-hot, unknown included
+        return n_robots + 1 + 2 * (n_places + 1) + n_labels + 2 + EMBED
+    if encoding == "raw":       # robot id, place ids, label ids, duration, step
+        return 1 + 2 + 2 + 1 + 1
+    raise ValueError(f"unknown encoding {encoding!r} (learned, onehot, raw)")
 
 
 def sinusoidal(index: torch.Tensor, dim: int = EMBED) -> torch.Tensor:
@@ -95,11 +108,11 @@ class Vocabulary:
                     t_max = max(t_max, float(a.duration))
         if not robots:
             raise ValueError("cannot fit a vocabulary on no actions")
-        from ..data.trajlog import _natural_key
+        from ..base.order import natural_key
 
         return Vocabulary({r: i + 1 for i, r in enumerate(sorted(robots))},
                           {p: i + 1 for i, p in enumerate(sorted(places))},
-                          {y: i for i, y in enumerate(sorted(labels, key=_natural_key))},
+                          {y: i for i, y in enumerate(sorted(labels, key=natural_key))},
                           max(t_max, 1e-6))
 
     def to_dict(self) -> dict[str, Any]:
@@ -121,10 +134,10 @@ class Vocabulary:
     def warn_unknown(self) -> None:
         """Emit one warning with the counts of unknown robots, places and labels, and reset."""
         if self.unknown:
-            from ..data.trajlog import _natural_key
+            from ..base.order import natural_key
 
             def ids(kind: str) -> str:
-                return ", ".join(sorted(self.unseen.get(kind, ()), key=_natural_key))
+                return ", ".join(sorted(self.unseen.get(kind, ()), key=natural_key))
             warnings.warn("ids unseen in training were encoded as unknown: " + "; ".join(
                 f"{k}s {ids(k)} ({n} time{'s' if n > 1 else ''})"
                 for k, n in sorted(self.unknown.items())), stacklevel=2)

@@ -8,7 +8,7 @@ stays where it was), keep the DFA out of the trap. When the DFA never enters a t
 as sequentiality have none), only the end of the run decides: the blamed step is the last one and
 no robot is singled out.
 
-This is a torch-free leaf over ``ltl`` and ``trajlog`` (DESIGN.md §10: the monitor baseline and
+This is a torch-free leaf over ``ltl`` and ``trajlog`` (docs/design.md §10: the monitor baseline and
 localisation come in through them).
 """
 

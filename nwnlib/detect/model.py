@@ -1,4 +1,4 @@
-"""The Transformer classifier of trajectories (paper §III-E, DESIGN.md §7).
+"""The Transformer classifier of trajectories (paper §III-E, docs/design.md §7).
 
 Tokens (``encoding.py``) go through a linear projection to ``d_model`` (256), a Transformer
 encoder (``heads`` heads, GELU feed-forward of width ``ff``, ``layers`` layers, padding mask),
@@ -19,6 +19,7 @@ import dataclasses
 import torch
 from torch import nn
 
+from . import encoding
 from .detector_params import CONFIGS, ModelConfig
 from .encoding import EMBED, Batch, Vocabulary, duration_angle, sinusoidal
 
@@ -26,7 +27,8 @@ __all__ = ["CONFIGS", "Detector", "ModelConfig", "token_width"]
 
 
 def token_width(config: ModelConfig, vocab: Vocabulary) -> int:
-    """The width of one action token under ``config.encoding`` (the projection's input).
+    """The width of one action token under ``config.encoding`` (the projection's input):
+    ``encoding.token_width`` of the vocabulary's labels, robots and places.
 
     >>> from nwnlib.data.trajlog import loads
     >>> vocab = Vocabulary.fit(loads("r1(5):p9(y4),p6(y3)\\nr1(9):p6(y3),p3(y1)\\n"))
@@ -36,12 +38,8 @@ def token_width(config: ModelConfig, vocab: Vocabulary) -> int:
     (3 labels: 96 + 3 + 2 + 32; one robot and three places, each with the unknown id: 2 + 2 * 4
     + 3 + 2 + 32.)
     """
-    k = vocab.n_labels
-    if config.encoding == "learned":   # robot, start and end place embeddings; labels; sin/cos; step
-        return 3 * EMBED + k + 2 + EMBED
-    if config.encoding == "onehot":    # the ids one-hot, unknown included
-        return len(vocab.robots) + 1 + 2 * (len(vocab.places) + 1) + k + 2 + EMBED
-    return 1 + 2 + 2 + 1 + 1           # raw: robot id, place ids, label ids, duration, step
+    return encoding.token_width(vocab.n_labels, config.encoding, len(vocab.robots),
+                                len(vocab.places))
 
 
 class Detector(nn.Module):

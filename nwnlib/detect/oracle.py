@@ -1,5 +1,5 @@
 """The likelihood-ratio reference of the low-level case (paper §IV-A's execution anomalies,
-DESIGN.md §8): how well *any* detector can separate its normal and anomalous runs.
+docs/design.md §8): how well *any* detector can separate its normal and anomalous runs.
 
 The generator (``generate.py``) times every action by a sample of its move's duration table and
 gives one robot of an anomalous run the slow or fast profile table (``slow``/``fast`` from the

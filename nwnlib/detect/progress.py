@@ -1,4 +1,4 @@
-"""How far a fit is: one line per epoch, or a bar on a terminal (DESIGN.md §9, issue 20).
+"""How far a fit is: one line per epoch, or a bar on a terminal (docs/design.md §9, issue 20).
 
 ``make reproduce`` runs each stage's notebook through papermill, which forwards what a cell
 prints to the console (``--log-output``); a tqdm bar there would be a stream of carriage returns,

@@ -40,9 +40,15 @@ from typing import Any
 import numpy as np
 import torch
 
-from ..data.trajlog import Trajectory, _natural_key
+from ..base.order import natural_key
+from ..data.trajlog import Trajectory
 
-__all__ = ["StateBatch", "StateVocabulary", "encode_states", "feature_width", "state_features"]
+__all__ = ["ROBOT_FEATURES", "StateBatch", "StateVocabulary", "encode_states", "feature_layout",
+           "feature_width", "state_features"]
+
+#: the per-robot blocks of a step token's features, in order, one column per robot slot each:
+#: moved, timing residual z, running sum of z, unknown move (the rest: :func:`feature_layout`).
+ROBOT_FEATURES = ("moved", "z", "run", "unknown")
 
 
 @dataclass
@@ -96,7 +102,7 @@ class StateVocabulary:
         moves = {mv: (mu, max(sd, 1e-3) if not math.isnan(sd) else pooled)
                  for mv, (mu, sd) in moves.items()}
         return StateVocabulary(tuple(sorted(robots)), tuple(sorted(place_labels)), place_labels,
-                               tuple(sorted(labels, key=_natural_key)),
+                               tuple(sorted(labels, key=natural_key)),
                                {r: c.most_common(1)[0][0] for r, c in starts.items()},
                                moves, pooled)
 
@@ -135,16 +141,36 @@ class StateVocabulary:
             self.unknown.clear()
 
 
+def feature_layout(v: StateVocabulary) -> dict[str, slice]:
+    """The named column blocks of a step token's features, in order: the
+    :data:`ROBOT_FEATURES` (one column per robot slot each), the labels ``observed`` and
+    ``entered`` (one per label), the ``occupancy`` of every place.
+
+    >>> from nwnlib.data.trajlog import loads
+    >>> v = StateVocabulary.fit(loads("r1(5):p9(y4),p6(y3)\\n"), [True])
+    >>> {k: (b.start, b.stop) for k, b in feature_layout(v).items()}["observed"]
+    (4, 6)
+    """
+    n_l = len(v.labels)
+    widths = [*((k, v.n_robots) for k in ROBOT_FEATURES), ("observed", n_l), ("entered", n_l),
+              ("occupancy", v.n_places)]
+    out, at = {}, 0
+    for name, w in widths:
+        out[name] = slice(at, at + w)
+        at += w
+    return out
+
+
 def feature_width(v: StateVocabulary) -> int:
-    """Numeric features per step token: moved, z, running z, unknown move (per robot), labels
-    observed and entered, occupancy per place.
+    """Numeric features per step token (:func:`feature_layout`): moved, z, running z, unknown
+    move (per robot), labels observed and entered, occupancy per place.
 
     >>> from nwnlib.data.trajlog import loads
     >>> v = StateVocabulary.fit(loads("r1(5):p9(y4),p6(y3)\\n"), [True])
     >>> v.n_robots, len(v.labels), v.n_places, feature_width(v)   # 4*1 + 2*2 + 2
     (1, 2, 2, 10)
     """
-    return 4 * v.n_robots + 2 * len(v.labels) + v.n_places
+    return feature_layout(v)["occupancy"].stop
 
 
 def state_features(traj: Trajectory, v: StateVocabulary, index: int = 0
@@ -154,7 +180,7 @@ def state_features(traj: Trajectory, v: StateVocabulary, index: int = 0
     slot = {r: i for i, r in enumerate(v.robots)}
     pidx = {p: i for i, p in enumerate(v.place_ids)}
     lidx = {y: i for i, y in enumerate(v.labels)}
-    n_r, n_l = v.n_robots, len(v.labels)
+    n_r, lay = v.n_robots, feature_layout(v)
     here = [v.default_start.get(r, v.place_ids[0]) for r in v.robots]
     seen: set[int] = set()
     for k, step in enumerate(traj):   # each robot's place before its first move
@@ -171,10 +197,10 @@ def state_features(traj: Trajectory, v: StateVocabulary, index: int = 0
                 seen.add(a.robot)
                 here[slot[a.robot]] = a.p_start
     t = len(traj)
-    places = np.zeros((t, n_r), dtype=np.int64)
-    feats = np.zeros((t, feature_width(v)), dtype=np.float32)
-    o_moved, o_z, o_run, o_unk = 0, n_r, 2 * n_r, 3 * n_r
-    o_obs, o_ent, o_occ = 4 * n_r, 4 * n_r + n_l, 4 * n_r + 2 * n_l
+    places = np.zeros((t, n_r), dtype=np.int64)                                 # (T, R)
+    feats = np.zeros((t, lay["occupancy"].stop), dtype=np.float32)                # (T, F)
+    o_moved, o_z, o_run, o_unk = (lay[k].start for k in ROBOT_FEATURES)
+    o_obs, o_ent, o_occ = lay["observed"].start, lay["entered"].start, lay["occupancy"].start
     zsum, count = np.zeros(n_r), np.zeros(n_r)
     for k, step in enumerate(traj):
         row = feats[k]

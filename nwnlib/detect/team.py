@@ -7,10 +7,11 @@ entered, the occupancy of every place, and the movers' timing residuals with per
 sums. A linear projection to ``d_model`` with GELU, a GRU of ``layers`` layers over the steps
 (packed: padding never enters it), the last state and the max over steps concatenated, an MLP
 head (two linear layers, GELU) to one logit. It trains with the paper model's loop
-(``train._optimise``: Adam, BCE, early stopping on the validation loss, the threshold that
-maximises the validation F1), on the same split; the vocabulary with its timing statistics,
-fitted on the training split's normal runs, is saved in the checkpoint
-(format ``nwnlib-team-1``).
+(:func:`train.prepare` / :func:`train.run` with this family's :data:`RECIPE`: Adam, BCE, early
+stopping on the validation loss, the threshold that maximises the validation F1), on the same
+split; the vocabulary with its timing statistics, fitted on the training split's normal runs,
+is saved in the checkpoint (format ``nwnlib-team-1``). The family is registered in
+:mod:`nwnlib.detect.families`.
 
 >>> from nwnlib.data.trajlog import loads
 >>> runs = loads("r1(5):p9(y4),p6(y3)\\nr2(6):p9(y4),p8(y8)\\n\\n")
@@ -23,8 +24,6 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import random
-import time
 from collections.abc import Sequence
 from typing import Any
 
@@ -33,14 +32,13 @@ import torch
 from torch import nn
 
 from ..data.trajlog import Trajectory
-from . import progress as progress_
 from . import train
 from .attribution import Explanation
 from .detector_params import TeamConfig, TrainConfig
-from .state import StateBatch, StateVocabulary, encode_states, feature_width
+from .state import ROBOT_FEATURES, StateBatch, StateVocabulary, encode_states, feature_layout, feature_width
 
-__all__ = ["FORMAT", "TeamConfig", "TeamDetector", "explain", "fit", "from_checkpoint", "load_checkpoint",
-           "predict", "save_checkpoint"]
+__all__ = ["FORMAT", "RECIPE", "TeamConfig", "TeamDetector", "explain", "fit",
+           "predict", "save_checkpoint", "step_lengths"]
 
 FORMAT = "nwnlib-team-1"
 
@@ -52,6 +50,7 @@ class TeamDetector(nn.Module):
         super().__init__()
         self.config = config
         self.n_robots, self.n_labels = vocab.n_robots, len(vocab.labels)
+        self.observed = feature_layout(vocab)["observed"]   # the labels observed after each step
         self.place_emb = nn.Embedding(vocab.n_places + 1, config.place_dim, padding_idx=0)
         self.width = (vocab.n_robots * config.place_dim + feature_width(vocab)
                       + (self.n_labels if config.seen else 0))
@@ -70,14 +69,14 @@ class TeamDetector(nn.Module):
             perm = torch.randperm(self.n_robots).to(places.device)   # the CPU generator
             places = places[..., perm]
             r = self.n_robots
-            cols = torch.cat([perm + j * r for j in range(4)]
-                             + [torch.arange(4 * r, feats.shape[-1], device=places.device)])
+            k = len(ROBOT_FEATURES)   # per-robot blocks first, then the team's columns
+            cols = torch.cat([perm + j * r for j in range(k)]
+                             + [torch.arange(k * r, feats.shape[-1], device=places.device)])
             feats = feats[..., cols]
         where = self.place_emb(places).flatten(-2)                              # (B, T, R * d_p)
         parts = [where, feats]
         if self.config.seen:
-            n_l = self.n_labels
-            obs = feats[..., 4 * self.n_robots:4 * self.n_robots + n_l]          # (B, T, L)
+            obs = feats[..., self.observed]                                      # (B, T, L)
             parts.append(torch.cummax(obs, dim=1).values)                        # (B, T, L)
         return torch.cat(parts, dim=-1)                                          # (B, T, width)
 
@@ -101,40 +100,42 @@ def _batches(trajectories, groups, vocab) -> list[tuple[list[int], list[tuple[li
     return [(g, [(g, encode_states([trajectories[i] for i in g], vocab))]) for g in groups]
 
 
+def step_lengths(trajectories: Sequence[Trajectory]) -> list[int]:
+    """Steps (tokens of the team encoding) per run.
+
+    >>> from nwnlib.data.trajlog import loads
+    >>> step_lengths(loads("r1(5):p9(y4),p6(y3)-r2(6):p9(y4),p8(y8)\\n\\n"))
+    [1]
+    """
+    return [len(t) for t in trajectories]
+
+
+def _vocabulary(trajectories, y, indices) -> StateVocabulary:
+    """Fitted on the training split; only its normal runs give the timing statistics."""
+    return StateVocabulary.fit([trajectories[i] for i in indices], [int(y[i]) == 0 for i in indices])
+
+
+def _train_config(config: TeamConfig, tc: TrainConfig) -> TrainConfig:
+    """The team detector's epochs, patience and Adam learning rate over the train section's."""
+    return dataclasses.replace(tc, epochs=config.epochs, patience=config.patience, lr=config.lr)
+
+
+def _encode(trajectories, groups, vocab, lengths, model):
+    return _batches(trajectories, groups, vocab)
+
+
+#: the team detector in the shared fit (``train.prepare``).
+RECIPE = train.Recipe(_vocabulary, TeamDetector, step_lengths, _encode, _train_config)
+
+
 def fit(trajectories: Sequence[Trajectory], y: Sequence[int], config: TeamConfig | None = None,
         tc: TrainConfig | None = None, data_split: train.Split | None = None,
         progress: bool | str = False) -> train.TrainResult:
     """Train a team detector on the split of :func:`train.split` (the paper model's split for the
     same seed and fractions); the timing statistics come from the training split's normal runs
     only, so validation and test runs never move them."""
-    cfg = config or TeamConfig()
-    tc = dataclasses.replace(tc or TrainConfig(), epochs=cfg.epochs, patience=cfg.patience)
-    s = data_split or train.split(trajectories, y, tc.seed, tc.val_fraction, tc.test_fraction)
-    if not s.train or not s.val:
-        raise ValueError(f"need training and validation trajectories, got {len(s.train)} and "
-                         f"{len(s.val)}")
-    t0 = time.perf_counter()
-    train._deterministic(tc.seed, tc.threads)
-    vocab = StateVocabulary.fit([trajectories[i] for i in s.train],
-                                [int(y[i]) == 0 for i in s.train])
-    model = TeamDetector(cfg, vocab)
-    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=tc.weight_decay)
-    loss_fn = nn.BCEWithLogitsLoss()
-    y_t = torch.tensor([float(v) for v in y])
-    steps = [len(t) for t in trajectories]
-    rng = random.Random(tc.seed)
-    train_batches = _batches(trajectories, train._batches(s.train, steps, tc.batch_size, rng), vocab)
-    val_batches = [mb for _, parts in _batches(
-        trajectories, train._batches(s.val, steps, tc.batch_size, random.Random(0)), vocab)
-        for mb in parts]
-    vocab.unknown.clear()   # validation moves unseen in training are expected
-    val_y = np.array([y[i] for g, _ in val_batches for i in g])
-    history, best_epoch, val_p = train._optimise(model, opt, loss_fn, y_t, train_batches,
-                                                 val_batches, val_y, tc, rng,
-                                                 progress_.epochs(tc.epochs, progress))
-    threshold = train.best_threshold(val_y, val_p)
-    return train.TrainResult(model, vocab, threshold, s, history, best_epoch,
-                             time.perf_counter() - t0)
+    return train.run(train.prepare(RECIPE, trajectories, y, config or TeamConfig(), tc,
+                                   data_split, progress))
 
 
 def predict(model: TeamDetector, trajectories: Sequence[Trajectory], vocab: StateVocabulary,
@@ -166,7 +167,8 @@ def explain(model: TeamDetector, trajectories: Sequence[Trajectory], vocab: Stat
 
     d_p, n_r = model.config.place_dim, model.n_robots
     robot_cols = [list(range(i * d_p, (i + 1) * d_p))
-                  + [n_r * d_p + j * n_r + i for j in range(4)] for i in range(n_r)]
+                  + [n_r * d_p + j * n_r + i for j in range(len(ROBOT_FEATURES))]
+                  for i in range(n_r)]
     out = []
     handle = model.proj.register_forward_pre_hook(leaf)
     try:
@@ -193,22 +195,3 @@ def save_checkpoint(path: str | os.PathLike, result: train.TrainResult,
     """Weights, configurations, the state vocabulary (timing statistics included), threshold,
     written atomically (``train.save_checkpoint`` in this family's format)."""
     train.save_checkpoint(path, result, tc, extra, fmt=FORMAT, replace=replace)
-
-
-def load_checkpoint(path: str | os.PathLike
-                    ) -> tuple[TeamDetector, StateVocabulary, float, dict[str, Any]]:
-    """The team detector, its vocabulary, threshold and the checkpoint's other fields; a
-    checkpoint of another detector family is an error naming its format."""
-    return from_checkpoint(train.read_checkpoint(path), path)
-
-
-def from_checkpoint(ck: dict[str, Any], path: str | os.PathLike
-                    ) -> tuple[TeamDetector, StateVocabulary, float, dict[str, Any]]:
-    """:func:`load_checkpoint` of data already read by ``train.read_checkpoint`` from ``path``."""
-    fmt = ck.get("format")
-    if fmt != FORMAT:
-        raise ValueError(f"{path}: not a team detector checkpoint (format {fmt!r}, expected "
-                         f"{FORMAT!r}; the paper's detector loads with train.load_checkpoint)")
-    vocab = StateVocabulary.from_dict(ck["vocab"])
-    model = train.load_weights(TeamDetector(TeamConfig(**ck["model_config"]), vocab), ck, path)
-    return model, vocab, float(ck["threshold"]), ck

@@ -1,4 +1,4 @@
-"""Training and evaluating the detector (paper §III-E, §IV-B; DESIGN.md §7).
+"""Training and evaluating the detector (paper §III-E, §IV-B; docs/design.md §7).
 
 Splits are 80/10/10, stratified by label, seeded, and never put one trajectory in two splits:
 identical trajectories (same canonical text) are grouped and the group goes to one split.
@@ -39,9 +39,10 @@ from .detector_params import CONFIGS, DEVICES, ModelConfig, TrainConfig
 from .encoding import Batch, Vocabulary, encode
 from .model import Detector
 
-__all__ = ["Split", "TrainConfig", "TrainResult", "canonical_hash", "evaluate", "fit",
-           "from_checkpoint", "inference_batches", "load_checkpoint", "load_weights", "metrics",
-           "predict", "read_checkpoint", "resolve_device", "save_checkpoint", "split", "to_device"]
+__all__ = ["PAPER", "Prepared", "Recipe", "Split", "TrainConfig", "TrainResult", "action_lengths",
+           "canonical_hash", "evaluate", "fit", "inference_batches",
+           "load_weights", "metrics", "predict", "prepare", "read_checkpoint",
+           "resolve_device", "run", "save_checkpoint", "split", "to_device"]
 
 
 @dataclass(frozen=True)
@@ -198,37 +199,160 @@ def _deterministic(seed: int, threads: int) -> None:
     torch.set_num_threads(threads)
 
 
-def fit(trajectories: Sequence[Trajectory], y: Sequence[int], config: ModelConfig | str = "paper",
-        train: TrainConfig | None = None, data_split: Split | None = None,
-        progress: bool | str = False) -> TrainResult:
-    """Train a detector (see the module docstring); the test split is left untouched.
-    ``progress``: ``False``, ``True`` or the fit's label (:func:`nwnlib.detect.progress.epochs`)."""
-    cfg = CONFIGS[config] if isinstance(config, str) else config
-    tc = train or TrainConfig()
+# -- the recipe: one fit for every detector family (§III-E, §IV-B) ------------------------------
+@dataclass(frozen=True)
+class Recipe:
+    """What a detector family plugs into the shared fit (:func:`prepare`, :func:`run`).
+
+    ``vocabulary(trajectories, y, train_indices)`` is fitted on the training split;
+    ``model(config, vocab)`` builds the network (the first draw of the seeded torch generator);
+    ``lengths(trajectories)`` are the run sizes the batches are bucketed by; ``encode(
+    trajectories, groups, vocab, lengths, model)`` gives ``[(indices, [(part, batch), ...])]``
+    per group (micro-batches, see :func:`micro_batches`); ``train_config(config, tc)`` is the
+    family's own optimisation settings (the team detector's epochs, patience and lr).
+
+    >>> PAPER.lengths([((1, 2), (3,))])       # the paper's: actions per run
+    [3]
+    """
+
+    vocabulary: Callable[[Sequence[Trajectory], Sequence[int], Sequence[int]], Any]
+    model: Callable[[Any, Any], nn.Module]
+    lengths: Callable[[Sequence[Trajectory]], list[int]]
+    encode: Callable[..., list]
+    train_config: Callable[[Any, TrainConfig], TrainConfig] = lambda config, tc: tc
+
+
+@dataclass(kw_only=True)
+class Prepared:
+    """Everything a fit builds before its epochs (:func:`prepare`), in the order it builds it;
+    :func:`run` trains on it. ``rng`` has drawn the training batches and goes on to the epochs'
+    order; ``val_batches`` are micro-batches ``(indices, batch)`` with labels ``val_y``."""
+
+    recipe: Recipe
+    trajectories: Sequence[Trajectory]
+    y: Sequence[int]
+    config: Any
+    tc: TrainConfig              # with the family's settings (Recipe.train_config)
+    split: Split
+    vocab: Any
+    model: nn.Module
+    opt: torch.optim.Optimizer
+    loss_fn: nn.Module
+    y_t: torch.Tensor            # (N,) float labels of all runs
+    lengths: list[int]
+    rng: random.Random
+    train_batches: list          # [(indices, [(part, batch), ...])]
+    val_batches: list            # [(part, batch)]
+    val_y: np.ndarray            # (n_val,) labels in val_batches' order
+    progress: bool | str = False
+    started: float = 0.0         # time.perf_counter() at the set-up's start
+    seconds_model: float = 0.0   # set-up before the batches (vocabulary, model, optimiser)
+    seconds_encode: float = 0.0  # drawing and encoding the batches
+
+    def batches(self, indices: Sequence[int], size: int, rng: random.Random) -> list:
+        """``indices`` in length-bucketed batches of ``size`` drawn by ``rng``, encoded as
+        :attr:`train_batches` are (for other batchings of the same fit, e.g. benchmarks)."""
+        return self.recipe.encode(self.trajectories, _batches(indices, self.lengths, size, rng),
+                                  self.vocab, self.lengths, self.model)
+
+
+def prepare(recipe: Recipe, trajectories: Sequence[Trajectory], y: Sequence[int], config: Any,
+            tc: TrainConfig | None = None, data_split: Split | None = None,
+            progress: bool | str = False) -> Prepared:
+    """A fit's set-up: the split (:func:`split` unless given), the deterministic torch state,
+    the vocabulary of the training split, the model, Adam, BCE-with-logits, and the seeded
+    length-bucketed training and validation batches, encoded once.
+
+    >>> from nwnlib.data.trajlog import loads
+    >>> t = loads("".join(f"r1({i}):p9(y4),p6(y3)\\n\\n" for i in range(1, 21)))
+    >>> tiny = ModelConfig(d_model=8, heads=1, layers=1, ff=8, head_hidden=4)
+    >>> tc = TrainConfig(epochs=1, threads=torch.get_num_threads(), batch_size=4)
+    >>> p = prepare(PAPER, t, [0, 1] * 10, tiny, tc)
+    >>> len(p.split.train), [len(g) for g, _ in p.train_batches], len(p.val_y)
+    (16, [4, 4, 4, 4], 2)
+    >>> torch.use_deterministic_algorithms(False)   # prepare switched it on, process-wide
+    """
+    tc = recipe.train_config(config, tc or TrainConfig())
     s = data_split or split(trajectories, y, tc.seed, tc.val_fraction, tc.test_fraction)
     if not s.train or not s.val:
         raise ValueError(f"need training and validation trajectories, got {len(s.train)} and "
                          f"{len(s.val)}")
     t0 = time.perf_counter()
     _deterministic(tc.seed, tc.threads)
-    vocab = Vocabulary.fit([trajectories[i] for i in s.train])
-    model = Detector(cfg, vocab)
+    vocab = recipe.vocabulary(trajectories, y, s.train)
+    model = recipe.model(config, vocab)
     opt = torch.optim.Adam(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
     loss_fn = nn.BCEWithLogitsLoss()
-    y_t = torch.tensor([float(v) for v in y])
-    lengths = [sum(len(st) for st in t) for t in trajectories]
+    y_t = torch.tensor([float(v) for v in y])                                    # (N,)
+    lengths = recipe.lengths(trajectories)
+    t1 = time.perf_counter()
     rng = random.Random(tc.seed)
-    train_batches = _encoded(trajectories, _batches(s.train, lengths, tc.batch_size, rng), vocab,
-                             lengths, cfg.heads)
-    val_batches = [mb for _, parts in _encoded(  # length-bucketed too: one batch of all would pad
+    train_batches = recipe.encode(trajectories, _batches(s.train, lengths, tc.batch_size, rng),
+                                  vocab, lengths, model)
+    val_batches = [mb for _, parts in recipe.encode(  # length-bucketed too: one batch of all
         trajectories, _batches(s.val, lengths, tc.batch_size, random.Random(0)), vocab, lengths,
-        cfg.heads) for mb in parts]                # to the longest
+        model) for mb in parts]                      # would pad to the longest
     vocab.unknown.clear()  # validation ids unseen in training are expected; do not report them later
-    val_y = np.array([y[i] for g, _ in val_batches for i in g])
-    history, best_epoch, val_p = _optimise(model, opt, loss_fn, y_t, train_batches, val_batches,
-                                           val_y, tc, rng, progress_.epochs(tc.epochs, progress))
-    threshold = best_threshold(val_y, val_p)
-    return TrainResult(model, vocab, threshold, s, history, best_epoch, time.perf_counter() - t0)
+    val_y = np.array([y[i] for g, _ in val_batches for i in g])                  # (n_val,)
+    return Prepared(recipe=recipe, trajectories=trajectories, y=y, config=config, tc=tc,
+                    split=s, vocab=vocab, model=model, opt=opt, loss_fn=loss_fn, y_t=y_t,
+                    lengths=lengths, rng=rng, train_batches=train_batches,
+                    val_batches=val_batches, val_y=val_y, progress=progress, started=t0,
+                    seconds_model=t1 - t0, seconds_encode=time.perf_counter() - t1)
+
+
+def run(p: Prepared) -> TrainResult:
+    """Train the fit set up by :func:`prepare` (:func:`_optimise`: early stopping on the
+    validation loss) and fit its threshold on the validation split; the test split is left
+    untouched.
+
+    >>> from nwnlib.data.trajlog import loads
+    >>> t = loads("".join(f"r1({i}):p9(y4),p6(y{3 + i % 2})\\n\\n" for i in range(1, 21)))
+    >>> tiny = ModelConfig(d_model=8, heads=1, layers=1, ff=8, head_hidden=4)
+    >>> tc = TrainConfig(epochs=2, threads=torch.get_num_threads())
+    >>> r = run(prepare(PAPER, t, [i % 2 for i in range(20)], tiny, tc))
+    >>> len(r.history), 0 < r.threshold < 1
+    (2, True)
+    >>> torch.use_deterministic_algorithms(False)   # prepare switched it on, process-wide
+    """
+    history, best_epoch, val_p = _optimise(p.model, p.opt, p.loss_fn, p.y_t, p.train_batches,
+                                           p.val_batches, p.val_y, p.tc, p.rng,
+                                           progress_.epochs(p.tc.epochs, p.progress))
+    threshold = best_threshold(p.val_y, val_p)
+    return TrainResult(p.model, p.vocab, threshold, p.split, history, best_epoch,
+                       time.perf_counter() - p.started)
+
+
+def action_lengths(trajectories: Sequence[Trajectory]) -> list[int]:
+    """Actions (tokens of the paper's encoding) per run.
+
+    >>> from nwnlib.data.trajlog import loads
+    >>> action_lengths(loads("r1(5):p9(y4),p6(y3)-r2(6):p9(y4),p8(y8)\\n\\n"))
+    [2]
+    """
+    return [sum(len(st) for st in t) for t in trajectories]
+
+
+def _paper_vocabulary(trajectories, y, indices) -> Vocabulary:
+    return Vocabulary.fit([trajectories[i] for i in indices])
+
+
+def _paper_encode(trajectories, groups, vocab, lengths, model):
+    return _encoded(trajectories, groups, vocab, lengths, model.config.heads)
+
+
+#: the paper's detector (and its ablations) in the shared fit.
+PAPER = Recipe(_paper_vocabulary, Detector, action_lengths, _paper_encode)
+
+
+def fit(trajectories: Sequence[Trajectory], y: Sequence[int], config: ModelConfig | str = "paper",
+        train: TrainConfig | None = None, data_split: Split | None = None,
+        progress: bool | str = False) -> TrainResult:
+    """Train a detector (see the module docstring): :func:`run` of :func:`prepare` with the
+    paper's :data:`PAPER` recipe; the test split is left untouched. ``progress``: ``False``,
+    ``True`` or the fit's label (:func:`nwnlib.detect.progress.epochs`)."""
+    cfg = CONFIGS[config] if isinstance(config, str) else config
+    return run(prepare(PAPER, trajectories, y, cfg, train, data_split, progress))
 
 
 def resolve_device(name: str) -> torch.device:
@@ -453,24 +577,6 @@ def load_weights(model: nn.Module, ck: dict[str, Any], path: str | os.PathLike) 
         raise ValueError(f"{path}: weights do not fit the checkpoint's vocabulary and "
                          f"configuration: {str(exc).splitlines()[0]}") from None
     return model.eval()
-
-
-def load_checkpoint(path: str | os.PathLike) -> tuple[Detector, Vocabulary, float, dict[str, Any]]:
-    """The detector, vocabulary, threshold and the checkpoint's other fields."""
-    return from_checkpoint(read_checkpoint(path), path)
-
-
-def from_checkpoint(ck: dict[str, Any], path: str | os.PathLike
-                    ) -> tuple[Detector, Vocabulary, float, dict[str, Any]]:
-    """:func:`load_checkpoint` of data already read by :func:`read_checkpoint` from ``path``."""
-    if ck.get("format") != "nwnlib-detector-1":
-        if ck.get("format") == "nwnlib-team-1":
-            raise ValueError(f"{path}: a team detector checkpoint, not the paper detector's "
-                             "(load it with detectors.load or team.load_checkpoint)")
-        raise ValueError(f"{path}: not a detector checkpoint (format {ck.get('format')!r})")
-    vocab = Vocabulary.from_dict(ck["vocab"])
-    model = load_weights(Detector(ModelConfig(**ck["model_config"]), vocab), ck, path)
-    return model, vocab, float(ck["threshold"]), ck
 
 
 def curves_csv(history: Sequence[dict[str, float]]) -> str:

@@ -1,4 +1,4 @@
-"""What the notebooks run (DESIGN.md §9): the reproduction pipeline's stages as functions.
+"""What the notebooks run (docs/design.md §9): the reproduction pipeline's stages as functions.
 
 ``config`` (``params.yaml`` as typed dataclasses), ``pipeline`` (the stages of Table I, the
 ablations, the published data), ``parallel`` (independent fits side by side), ``mining`` (the

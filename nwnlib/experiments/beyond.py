@@ -25,11 +25,12 @@ from .. import ltl
 from ..core.env import load as load_env
 from ..data import trajlog
 from ..data.cases import Case
+from ..data.mine import start_labels
 from ..detect.localise import monitor_blame
 from ..detect.oracle import log_duration
 from .config import Params
 from .parallel import FitTask, fit_many
-from .pipeline import _rounded, _start_labels
+from .pipeline import rounded
 
 __all__ = ["HELD_OUT", "conditioned", "cross_environment", "localisation", "pooled", "robot_timing",
            "timing_statistic"]
@@ -97,13 +98,13 @@ def conditioned(params: Params, datasets_dir: str | Path, progress: bool = True)
     for case, idx in tests.items():
         p = cond.predict(result.model, [trajs[i] for i in idx], [missions[i] for i in idx],
                          result.vocab)
-        per_case[case] = _rounded(train.metrics([y[i] for i in idx], p, result.threshold))
+        per_case[case] = rounded(train.metrics([y[i] for i in idx], p, result.threshold))
     held = {}
     for c in HELD_OUT:
         d = generate(c, params.beyond.held_out_n, params.seed, params.environment.name, params.generator)
         p = cond.predict(result.model, d.trajectories, [c.normal] * len(d.trajectories),
                          result.vocab)
-        held[c.name] = {"mission": c.normal, **_rounded(train.metrics(
+        held[c.name] = {"mission": c.normal, **rounded(train.metrics(
             [r["label"] for r in d.labels], p, result.threshold))}
     return {"train": len(split.train), "val": len(split.val), "epochs": len(result.history),
             "best_epoch": result.best_epoch, "train_seconds": round(result.seconds, 1),
@@ -119,7 +120,7 @@ def cross_environment(params: Params, models_dir: str | Path,
     (:func:`parallel.fit_many`: the same rows with any number of workers but for
     ``train_seconds_here``)."""
     from ..data.generate import generate
-    from ..detect import train
+    from ..detect import families, train
 
     env_name = params.beyond.other_environment
     fit_train = params.parallel.side_by_side(params.train)   # parallel.threads per fit
@@ -127,20 +128,20 @@ def cross_environment(params: Params, models_dir: str | Path,
     for case in params.cases.names:
         d = generate(case, params.beyond.cross_n, params.seed, env_name, params.generator)
         y = [int(r["label"]) for r in d.labels]
-        model, vocab, threshold, _ = train.load_checkpoint(Path(models_dir) / f"{case}.pt")
+        model, vocab, threshold, _ = families.get("paper").load(Path(models_dir) / f"{case}.pt")
         s = train.split(d.trajectories, y, params.train.seed, params.train.val_fraction,
                         params.train.test_fraction)
         test = [d.trajectories[i] for i in s.test]
         with warnings.catch_warnings(record=True) as caught:  # ids the mall never showed it
             warnings.simplefilter("always")
             p = train.predict(model, test, vocab)
-        mall[case] = {"mall_model": _rounded(train.metrics([y[i] for i in s.test], p, threshold)),
+        mall[case] = {"mall_model": rounded(train.metrics([y[i] for i in s.test], p, threshold)),
                       "mall_model_warnings": [str(w.message) for w in caught]}
         tasks.append(FitTask(d.trajectories, y, params.model, fit_train, f"{env_name} {case}", s))
     fitted = fit_many(tasks, params.parallel.workers, progress)
     rows = {}
     for (case, row), task, there in zip(mall.items(), tasks, fitted, strict=True):
-        rows[case] = {**row, "trained_here": _rounded(train.evaluate(there, task.trajectories,
+        rows[case] = {**row, "trained_here": rounded(train.evaluate(there, task.trajectories,
                                                                      task.y)),
                       "epochs_here": len(there.history),
                       "train_seconds_here": round(there.seconds, 1)}
@@ -150,15 +151,15 @@ def cross_environment(params: Params, models_dir: str | Path,
 def localisation(data_dir: str | Path, model_path: str | Path) -> dict[str, Any]:
     """Step and robot localisation on the spurious runs of a trained case's test split: the
     model's top-1/top-3 step and top-1 robot by gradient x input, the monitor's exact blame."""
-    from ..detect import train
+    from ..detect import families, train
     from ..detect.attribution import explain
 
     data = trajlog.read_dataset(data_dir)
-    model, vocab, _, ck = train.load_checkpoint(model_path)
+    model, vocab, _, ck = families.get("paper").load(model_path)
     if ck["extra"].get("dataset_hash") != train.dataset_hash(data.trajectories):
         raise ValueError(f"{model_path} was not trained on {data_dir} (dataset hashes differ)")
     env = load_env(data.meta["environment"])
-    start = _start_labels(env, data.meta["team_start"])
+    start = start_labels(env, data.meta["team_start"])
     dfa = ltl.to_dfa(data.meta["missions"]["normal"])
     labels = data.labels.set_index("index")
     idx = [i for i in ck["extra"]["test_indices"] if data.y[i] == 1]
@@ -219,7 +220,7 @@ def robot_timing(params: Params, data_dir: str | Path, model_path: str | Path,
     :mod:`nwnlib.detect.oracle` (the generator's duration tables in ``tables_dir`` and capacities; the
     Bayes decision, no threshold fitted) beside the train stage's model (``model_path``, its
     threshold), per anomaly variant, on that model's test split."""
-    from ..detect import train
+    from ..detect import families, train
     from ..detect.oracle import LikelihoodRatio, capacities
     from .pipeline import load_tables
 
@@ -229,7 +230,7 @@ def robot_timing(params: Params, data_dir: str | Path, model_path: str | Path,
                          f"models one anomalous robot, got {ll.anomalous_robots}")
     data = trajlog.read_dataset(data_dir)
     y = data.y
-    model, vocab, model_threshold, ck = train.load_checkpoint(model_path)
+    model, vocab, model_threshold, ck = families.get("paper").load(model_path)
     s = train.split(data.trajectories, y, params.train.seed, params.train.val_fraction,
                     params.train.test_fraction)
     if list(s.test) != list(ck["extra"]["test_indices"]):
@@ -264,6 +265,6 @@ def robot_timing(params: Params, data_dir: str | Path, model_path: str | Path,
                    "timing_flagged": round(float((p_test[m] >= threshold).mean()), 4),
                    "likelihood_ratio_flagged": round(float((lr[m] >= 0).mean()), 4)}
     return {"case": data.meta["case"], "log_sd_per_move": round(log_sd, 4),
-            "timing_statistic": _rounded(train.metrics(y_test, p_test, threshold)),
-            "likelihood_ratio": _rounded(train.metrics(y_test, lr, 0.0)),
-            "model": _rounded(train.metrics(y_test, model_p, model_threshold)), "by_variant": rows}
+            "timing_statistic": rounded(train.metrics(y_test, p_test, threshold)),
+            "likelihood_ratio": rounded(train.metrics(y_test, lr, 0.0)),
+            "model": rounded(train.metrics(y_test, model_p, model_threshold)), "by_variant": rows}

@@ -1,4 +1,4 @@
-"""Typed configuration: ``params.yaml`` sections as frozen dataclasses (DESIGN.md §9).
+"""Typed configuration: ``params.yaml`` sections as frozen dataclasses (docs/design.md §9).
 
 Each section of ``params.yaml`` has a dataclass here with the same keys; loading checks every key
 (unknown keys and wrong types are errors naming the file and the key path, as VMAS's
@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal, TypeVar, get_args, get_origin, get_type_hints
 
+from ..base.errors import LocatedError
 from ..core.env import read_yaml
 from ..data.generate import GeneratorParams, LowLevelParams
 from ..detect.detector_params import ModelConfig, TeamConfig, TrainConfig
@@ -28,12 +29,9 @@ __all__ = ["AblationParams", "BeyondParams", "CasesParams", "ConfigError", "Envi
 T = TypeVar("T")
 
 
-class ConfigError(ValueError):
-    """A bad configuration value: ``str(err)`` is ``"<file>: <key path>: <what was expected>"``."""
-
-    def __init__(self, source: str, key: str, message: str):
-        self.source, self.key, self.message = source, key, message
-        super().__init__(f"{source}: {key}: {message}" if key else f"{source}: {message}")
+#: a bad configuration value: ``str(err)`` is ``"<file>: <key path>: <what was expected>"`` (the
+#: package's one located error, :class:`nwnlib.base.errors.LocatedError`).
+ConfigError = LocatedError
 
 
 @dataclass(frozen=True)

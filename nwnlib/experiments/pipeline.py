@@ -1,4 +1,4 @@
-"""The stages of the reproduction pipeline as functions (DESIGN.md §9; paper §IV).
+"""The stages of the reproduction pipeline as functions (docs/design.md §9; paper §IV).
 
 Each numbered notebook runs one of these and shows its result; ``dvc.yaml`` runs the notebooks.
 The functions take the checked ``params.yaml`` (:func:`load`, with the ``smoke`` sizes applied
@@ -25,14 +25,14 @@ from typing import Any
 
 import numpy as np
 
-from ..core.env import Environment
 from ..core.env import load as load_env
 from ..data import authors, trajlog
 from .config import Params, load_params, scaled
 from .parallel import FitTask, fit_many
 
-__all__ = ["PROFILES", "ablation_run", "generate_case", "load", "load_tables", "lowlevel_tables",
-           "monitor_scores", "published", "test_predictions", "train_case"]
+__all__ = ["PROFILES", "ablation_run", "case_stem", "family_config", "generate_case", "load",
+           "load_tables", "lowlevel_tables", "monitor_scores", "published", "published_stem",
+           "rounded", "test_predictions", "train_case"]
 
 PROFILES = ("nominal", "slow", "fast")  # the duration tables of the lowlevel stage
 
@@ -54,7 +54,12 @@ def load(path: str | Path = "params.yaml", scale: str | None = None) -> Params:
     return scaled(params)
 
 
-def _rounded(m: dict[str, Any]) -> dict[str, Any]:
+def rounded(m: dict[str, Any]) -> dict[str, Any]:
+    """``m`` with its floats rounded to 4 digits (the metrics' precision in every table).
+
+    >>> rounded({"f1": 0.987654, "n": 12})
+    {'f1': 0.9877, 'n': 12}
+    """
     return {k: (round(v, 4) if isinstance(v, float) else v) for k, v in m.items()}
 
 
@@ -107,17 +112,14 @@ def generate_case(params: Params, case: str, tables_dir: str | Path, out_dir: st
 
 
 # -- train -------------------------------------------------------------------------------------
-def _start_labels(env: Environment, team_start: dict[str, str]) -> dict[int, frozenset[str]]:
-    return {int(r[1:]): env.labels(place) for r, place in team_start.items()}
-
-
 def monitor_scores(data: trajlog.Dataset, indices) -> tuple[np.ndarray, float]:
     """The exact monitor of the dataset's normal mission as a detector on ``indices``: 1.0 where
     the trajectory violates it; and its speed in trajectories per second."""
+    from ..data.mine import start_labels
     from ..detect.baselines import monitor_predict
 
     env = load_env(data.meta["environment"])
-    start = _start_labels(env, data.meta["team_start"])
+    start = start_labels(env, data.meta["team_start"])
     trajs = [data.trajectories[i] for i in indices]
     t0 = time.perf_counter()
     p = monitor_predict(trajs, data.meta["missions"]["normal"], start, data.meta["semantics"])
@@ -140,15 +142,52 @@ def _fit(params: Params, trajectories, y, config, progress: bool | str):
     return detectors.fit(trajectories, y, config, params.train, progress=progress)
 
 
-FAMILIES = ("paper", "team")
+def __getattr__(name: str):
+    """``FAMILIES``: the detector families' names (:data:`nwnlib.detect.families.FAMILIES`),
+    read on first use so that importing the pipeline loads no torch."""
+    if name == "FAMILIES":
+        from ..detect.families import FAMILIES
+
+        return tuple(FAMILIES)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def _family(family: str):
+    from ..detect import families
+
+    try:
+        return families.get(family)
+    except KeyError as exc:
+        raise ValueError(exc.args[0]) from None
 
 
 def family_config(params: Params, family: str):
-    """The detector configuration of ``family``: ``paper`` (params.yaml ``model``) or ``team``
-    (params.yaml ``team``)."""
-    if family not in FAMILIES:
-        raise ValueError(f"unknown detector family {family!r} (families: {', '.join(FAMILIES)})")
-    return params.model if family == "paper" else params.team
+    """The detector configuration of ``family``: its ``params.yaml`` section (``paper``:
+    ``model``, ``team``: ``team``; a family without one: its default configuration).
+
+    >>> family_config(load(scale="smoke"), "team").d_model
+    128
+    """
+    fam = _family(family)
+    return getattr(params, fam.params_key) if fam.params_key else fam.default()
+
+
+def case_stem(family: str, case: str) -> str:
+    """The file-name stem of ``family``'s outputs for ``case`` (models, figures, metrics).
+
+    >>> case_stem("paper", "recurrency"), case_stem("team", "recurrency")
+    ('recurrency', 'team_recurrency')
+    """
+    return _family(family).case_stem(case)
+
+
+def published_stem(family: str) -> str:
+    """The file-name stem of ``family``'s published-data outputs.
+
+    >>> published_stem("paper"), published_stem("team")
+    ('published', 'published_team')
+    """
+    return _family(family).published_stem
 
 
 def _validation(result) -> dict[str, float]:
@@ -185,9 +224,9 @@ def train_case(params: Params, case: str, data_dir: str | Path, model_path: str 
     Path(model_path).parent.mkdir(parents=True, exist_ok=True)
     detectors.save(model_path, result, params.train, extra, replace=True)
     trajlog.write_text_atomic(f"{model_path}.curves.csv", train.curves_csv(result.history))
-    return {"case": case, "n": len(y), "split": split, "model": _rounded(test),
-            "monitor": _rounded(train.metrics(y_test, p_mon, 0.5)),
-            "bag_of_transitions": _rounded(train.metrics(y_test, p_bag, 0.5)),
+    return {"case": case, "n": len(y), "split": split, "model": rounded(test),
+            "monitor": rounded(train.metrics(y_test, p_mon, 0.5)),
+            "bag_of_transitions": rounded(train.metrics(y_test, p_bag, 0.5)),
             "threshold": round(float(result.threshold), 4), "layers": config.layers,
             "epochs": len(result.history), "best_epoch": result.best_epoch,
             "validation": _validation(result), "train_seconds": round(result.seconds, 1),
@@ -203,9 +242,9 @@ def test_predictions(model_path: str | Path, data_dir: str | Path
     """The test split of a :func:`train_case` checkpoint predicted again: the dataset, the test
     indices, the scores and the threshold. The checkpoint must come from this dataset (its hash)
     and the predictions must give the confusion counts it recorded."""
-    from ..detect import train
+    from ..detect import families, train
 
-    model, vocab, threshold, ck = train.load_checkpoint(model_path)
+    model, vocab, threshold, ck = families.get("paper").load(model_path)
     extra = ck["extra"]
     missing = [k for k in ("dataset_hash", "test_indices", "test_metrics") if k not in extra]
     if missing:
@@ -265,7 +304,7 @@ def ablation_run(params: Params, data_dir: str | Path, run: str, paper_row: dict
                          f"{paper_row['n']}: not the dataset it was trained on")
     result = train.fit(data.trajectories, data.y, config, tc, progress=progress and f"ablation {run}")
     m = train.evaluate(result, data.trajectories, data.y)
-    return {**row, **_rounded(m), "epochs": len(result.history), "best_epoch": result.best_epoch,
+    return {**row, **rounded(m), "epochs": len(result.history), "best_epoch": result.best_epoch,
             "train_seconds": round(result.seconds, 1), **_validation(result),
             "trained": "here", "history": result.history}
 
@@ -385,8 +424,8 @@ def published(params: Params, root: str | Path = ".", progress: bool = True,
         rows.append({"dataset": f"Dataset{k}_noisy", "labels": labels, "n": len(y),
                      "spurious": int(sum(y)), "test_n": len(y_test),
                      "test_spurious": int(sum(y_test)),
-                     "heldout": _rounded(held),
-                     "testset": _rounded(train.metrics(y_test, p, result.threshold)),
+                     "heldout": rounded(held),
+                     "testset": rounded(train.metrics(y_test, p, result.threshold)),
                      "epochs": len(result.history), "train_seconds": round(result.seconds, 1),
                      "duplicates": result.split.duplicates,
                      "conflicts": result.split.conflicts, "fit_of": labels})

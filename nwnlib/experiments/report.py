@@ -16,11 +16,11 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from ..data.trajlog import write_text_atomic
+from ..base.files import write_text_atomic
 
-__all__ = ["ABLATION_NAMES", "ERRORS_COLUMNS", "LAYERS_COLUMNS", "METRICS", "PAPER_TABLE1",
-           "PAPER_TABLE2", "errors_by_variant", "layers_table", "readme_sync", "table1", "table2",
-           "to_csv", "to_markdown", "write_table"]
+__all__ = ["ERRORS_COLUMNS", "LAYERS_COLUMNS", "METRICS", "PAPER_TABLE1", "PAPER_TABLE2",
+           "errors_by_variant", "layers_table", "readme_sync", "table1", "table2", "to_csv",
+           "to_markdown", "write_table"]
 
 METRICS = ("accuracy", "precision", "recall", "f1")
 
@@ -44,9 +44,6 @@ PAPER_TABLE2: dict[str, tuple[float, float, float, float]] = {
     "increased_heads": (0.530, 0.543, 0.398, 0.421),
     "paper": (0.826, 0.831, 0.894, 0.829),
 }
-ABLATION_NAMES = {"onehot": "Simple (one-hot) embedding", "raw": "Raw embedding",
-                  "mean_pool": "Mean pooling", "reduced_heads": "Reduced multi-head",
-                  "increased_heads": "Increased multi-head", "paper": "Ours (paper model)"}
 
 TABLE1_COLUMNS = ("case", "accuracy", "precision", "recall", "f1", "roc_auc", "n",
                   "paper_accuracy", "paper_precision", "paper_recall", "paper_f1",

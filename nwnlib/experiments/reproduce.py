@@ -1,4 +1,4 @@
-"""``make reproduce``: ``dvc repro`` that says what runs and how far it is (DESIGN.md §9, issue 20).
+"""``make reproduce``: ``dvc repro`` that says what runs and how far it is (docs/design.md §9, issue 20).
 
 ``nwn reproduce [--root DIR] [--plan] [DVC_ARGS ...]`` (:func:`cli`): ``--root`` and ``--plan``
 anywhere among the arguments, every other one (``--force``, ``--dry``, a stage, ``-s``) passed

@@ -6,6 +6,14 @@ threads per fit, the workers and threads of fits run side by side, the CPU, its 
 if any, torch's and Python's versions. The measured seconds beside it are only comparable
 between runs whose records agree; the tables themselves are the same bytes on the same code,
 parameters and machine class.
+
+What a stage's code was (issue 27 §1) is not in this record: the metrics files are committed
+and stay the same bytes when only the list of modules would differ. The stage runner
+(:mod:`nwnlib.experiments.notebook`, every ``cmd`` of ``dvc.yaml``) lists the ``nwnlib``
+modules a notebook's kernel loaded, after its last cell (so also a notebook that writes no
+metrics, and imports made after :func:`write_metrics`), into a side file per stage under the
+folder ``NWN_MODULES_DIR`` names, only when it is set; ``tests/test_pipeline.py`` checks them
+against each stage's deps.
 """
 
 from __future__ import annotations
@@ -57,12 +65,12 @@ def record(params: Params | None = None, single: bool = True,
     """
     import torch
 
-    from ..detect.train import resolve_device
-
     out: dict[str, Any] = {}
     if params is None:
         out.update(device="cpu", threads=torch.get_num_threads())
-    else:
+    else:   # imported here: a stage that fits nothing does not load (nor depend on) the fits
+        from ..detect.train import resolve_device
+
         out["device"] = resolve_device(params.train.device).type
         if single:
             out["threads"] = params.train.threads

@@ -1,4 +1,4 @@
-"""Low-level simulation: VMAS + OMPL RRT* + potential fields (paper §III-C, DESIGN.md §8).
+"""Low-level simulation: VMAS + OMPL RRT* + potential fields (paper §III-C, docs/design.md §8).
 
 ``planner`` (OMPL RRT* paths), ``world`` (the VMAS scenario and the potential-field controller),
 ``simulate`` (executing high-level steps with the barrier, duration tables), ``render`` (GIF

@@ -1,6 +1,6 @@
 """Parameters of the low-level simulator (``params.yaml`` section ``lowlevel``; no torch here).
 
-The anomaly profiles scale one robot's physical parameters (paper §III-C, DESIGN.md §8).
+The anomaly profiles scale one robot's physical parameters (paper §III-C, docs/design.md §8).
 """
 
 from __future__ import annotations

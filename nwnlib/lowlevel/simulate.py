@@ -1,4 +1,4 @@
-"""Executing high-level steps in VMAS and measuring duration tables (paper §III-C, DESIGN §8).
+"""Executing high-level steps in VMAS and measuring duration tables (paper §III-C, docs/design.md §8).
 
 A high-level step (one log line) moves all its movers at once, each along its RRT* path to a free
 *parking slot* of its destination place (the place's goal point, or one of six points around it,

@@ -1,4 +1,4 @@
-"""The VMAS world of an environment and the potential-field controller (paper §III-C, DESIGN §8).
+"""The VMAS world of an environment and the potential-field controller (paper §III-C, docs/design.md §8).
 
 ``MallScenario`` is a VMAS ``BaseScenario`` built from an environment's geometry: every wall is a
 fixed, colliding box; each robot is a holonomic disc (VMAS's double-integrator dynamics: the

@@ -1,6 +1,6 @@
 """Missions as LTL over finite traces: parser, semantics, minimal DFA, exact monitor.
 
-DESIGN.md §3, paper §III-B. The running mission of the paper is ``F(y1 & F(y2 & F y3))``:
+docs/design.md §3, paper §III-B. The running mission of the paper is ``F(y1 & F(y2 & F y3))``:
 
 >>> from nwnlib import ltl
 >>> f = ltl.parse("F(y1 & F(y2 & F y3))")
@@ -14,7 +14,7 @@ Modules: ``syntax`` (AST, parser, printer), ``semantics`` (the reference oracle 
 once), and the mission learner: ``patterns``, ``search``, ``cover``, ``enumerate`` (the general
 LTLf search), ``learn``.
 
-Layer rule: the bottom layer; imports nothing else of the project (DESIGN.md §10).
+Layer rule: imports ``nwnlib.base`` only, the floor of shared helpers (docs/design.md §10).
 """
 
 from .automaton import DFA, Guard, to_dfa

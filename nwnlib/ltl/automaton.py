@@ -1,4 +1,4 @@
-"""LTLf formula -> minimal DFA by formula progression, with guards as DNF cubes (DESIGN.md §3).
+"""LTLf formula -> minimal DFA by formula progression, with guards as DNF cubes (docs/design.md §3).
 
 The paper's specification net is built from the mission's automaton (paper §III-B); here the
 automaton is the minimal DFA of the LTLf formula over 2^AP, AP = the formula's own propositions.
@@ -19,7 +19,6 @@ A letter is coded as an integer, bit i set iff ``props[i]`` holds (``props`` in 
 
 from __future__ import annotations
 
-import re
 import time
 from collections import deque
 from collections.abc import Collection, Iterator, Sequence
@@ -28,6 +27,7 @@ from functools import cached_property, lru_cache
 
 import numpy as np
 
+from ..base.order import natural_key
 from .bdd import BDD
 from .syntax import (
     Always,
@@ -50,11 +50,6 @@ from .syntax import (
 __all__ = ["DFA", "Guard", "to_dfa"]
 
 Cube = tuple[tuple[str, bool], ...]  # a conjunction of literals (prop, polarity), in props order
-
-
-def _natural_key(name: str) -> tuple[str, int, str]:
-    m = re.fullmatch(r"(.*?)([0-9]+)", name)
-    return (m.group(1), int(m.group(2)), name) if m else (name, -1, name)
 
 
 @dataclass(frozen=True)
@@ -392,7 +387,7 @@ def _minimise(table: list[list[int]], accepting: list[bool]) -> tuple[tuple[tupl
 
 @lru_cache(maxsize=512)
 def _to_dfa(formula: Formula) -> DFA:
-    props = tuple(sorted(formula.props, key=_natural_key))
+    props = tuple(sorted(formula.props, key=natural_key))
     table, accepting = _explore(formula, props)
     rows, acc = _minimise(table, accepting)
     return DFA(formula, props, rows, acc)
@@ -408,7 +403,7 @@ def dfa_states(formula: Formula | str, max_states: int = 100_000,
     (3, None)
     """
     f = parse(formula) if isinstance(formula, str) else formula
-    props = tuple(sorted(f.props, key=_natural_key))
+    props = tuple(sorted(f.props, key=natural_key))
     try:
         table, accepting = _explore(f, props, max_states, deadline)
     except DFATooLarge:

@@ -79,7 +79,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .automaton import _natural_key
+from ..base.order import natural_key
 from .cover import allowed_errors
 from .patterns import size
 from .semantics import check_trace
@@ -642,7 +642,7 @@ def enumerate_learn(traces: Sequence[Sequence[Collection[str]]], labels: Sequenc
     if not letters:
         return EnumResult(None, 0, 0, True, 0, time.perf_counter() - t0, ("no traces",))
     if props is None:
-        props = sorted(set().union(*(w for t in letters for w in t)), key=_natural_key)
+        props = sorted(set().union(*(w for t in letters for w in t)), key=natural_key)
     props = list(props)
     full = _Runs(letters, props, y)
     bound = allowed_errors(max_error, len(y))

@@ -1,5 +1,5 @@
 """LTLf formulas evaluated on many traces at once: the truth value of every subformula at every
-position of every trace, by dynamic programming over the formula's syntax tree (DESIGN.md §3's
+position of every trace, by dynamic programming over the formula's syntax tree (docs/design.md §3's
 finite-trace semantics, as :func:`nwnlib.ltl.semantics.holds` states it one trace at a time).
 
 The traces are laid end to end on one axis of ``T`` positions (:class:`Positions`); a

@@ -39,7 +39,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .automaton import _natural_key
+from ..base.order import natural_key
 from .patterns import (
     Atom,
     Pattern,
@@ -209,7 +209,7 @@ class Guard(Pattern):
         out = []
         for bs, antes in sorted(groups.items(), key=lambda kv: atom_key(kv[0])):
             lhs = or_all([atom_formula(a) for a in sorted(antes, key=atom_key)])
-            rhs = and_all([Prop(b) for b in sorted(bs, key=_natural_key)])
+            rhs = and_all([Prop(b) for b in sorted(bs, key=natural_key)])
             out.append(Always(Implies(lhs, rhs)))
         return out
 
@@ -244,7 +244,7 @@ class Response(Pattern):
                    ) -> Iterator[Response]:
         """A single proposition followed by an atom of up to two that some run shows."""
         seen = sorted(atoms_of(pos.letters() | neg.letters(), 2), key=atom_key)
-        for a in sorted(pos.props, key=_natural_key):
+        for a in sorted(pos.props, key=natural_key):
             for b in seen:
                 if a not in b:
                     yield cls(frozenset([a]), b)
@@ -300,7 +300,7 @@ class Until(Pattern):
     @classmethod
     def candidates(cls, pos: Traces, neg: Traces, max_conj: int, errors: int) -> Iterator[Until]:
         """Phases of one to three single propositions, no two consecutive ones equal."""
-        singles = [frozenset([q]) for q in sorted(pos.props, key=_natural_key)]
+        singles = [frozenset([q]) for q in sorted(pos.props, key=natural_key)]
         for k in (1, 2, 3):
             for c in itertools.product(singles, repeat=k):
                 if all(a != b for a, b in zip(c, c[1:], strict=False)):

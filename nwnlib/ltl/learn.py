@@ -6,9 +6,10 @@ and labels (0 normal: the formula must hold; 1 spurious: it must not). Output: a
 the registered pattern families of :mod:`nwnlib.ltl.patterns` — ordered visits
 ``F(a1 & F(a2 & ...))`` whose atoms are conjunctions of up to ``max_conj`` propositions,
 avoidance ``G !a``, guards ``G(a -> b)``, responses ``G(a -> F b)``, precedences ``!b U a``,
-repeated visits ``F(a & F(!a & F a))`` — combined by ``&`` and, where one conjunction cannot
-separate the runs, clauses of two patterns joined by ``|`` (alternatives of sequences
-``F(a & F b) | F(c & F d)`` among them).
+repeated visits ``F(a & F(!a & F a))``, and behind their options ordered phases ``a U (b U c)``,
+factors ``F(a & X(b & X c))`` and positions from the start ``X X a`` — combined by ``&`` and,
+where one conjunction cannot separate the runs, clauses of two patterns joined by ``|``
+(alternatives of sequences ``F(a & F b) | F(c & F d)`` among them).
 
 The search, after Scarlet (Raha et al., TACAS 2022: directed formulas + Boolean set cover) and
 Bolt (Bathie et al., TACAS 2026: enumeration + beam search), with the misclassification bound
@@ -21,8 +22,8 @@ of MaxSAT-Flie (Gaglione et al., ATVA 2021):
    conjunctions, ranked by spurious runs rejected less normal runs rejected). An extension
    whose atom already holds where the chain's last atom matched, in every normal run, is kept
    as a pattern but grown only through the merged atom (smaller, and rejecting more), so that
-   simultaneous atoms do not alternate forever. Avoidances, guards and responses are
-   enumerated over the atoms the runs show.
+   simultaneous atoms do not alternate forever. The other registered families (avoidances, guards,
+   responses, ...) are enumerated over the atoms the runs show (their ``candidates``).
 2. **Set cover** (:mod:`nwnlib.ltl.cover`). Each pattern rejects a set of spurious runs (and
    may wrongly reject up to E normal ones). The **smallest** formula is a minimum-size
    conjunction whose errors (normal runs rejected + spurious runs accepted) are at most E:
@@ -73,8 +74,9 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from ..base.order import natural_key
 from . import cover
-from .automaton import _natural_key, dfa_states
+from .automaton import dfa_states
 from .cover import Item, errors, greedy, prune
 from .enumerate import enumerate_learn
 from .evaluate import satisfied
@@ -158,9 +160,9 @@ class Candidate:
     validation: Confusion | None
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Learned:
-    """What :func:`learn` returns (see the module docstring)."""
+    """What :func:`learn` returns (see the module docstring); built by keyword."""
 
     formula: Formula
     size: int
@@ -289,7 +291,7 @@ def learn(traces: Sequence[Trace], labels: Sequence[int], params: LearnParams | 
         vt, vy = [traces[i] for i in vi], y[vi]
     everything = fit_t + vt
     all_y = np.concatenate([fit_y, vy]).astype(np.int64)
-    props = sorted(set().union(*(set().union(*t) for t in everything if t)), key=_natural_key)
+    props = sorted(set().union(*(set().union(*t) for t in everything if t)), key=natural_key)
     deadline = t0 + p.budget   # what the patterns leave is the general search's, if needed
     small, spec, s, items = _fit(fit_t, fit_y, vt, vy, props, p, deadline)
     seeds = items + s.partial      # the pool and the clauses' parts: the general search's seeds
@@ -328,10 +330,11 @@ def learn(traces: Sequence[Trace], labels: Sequence[int], params: LearnParams | 
     if train.errors > allowed:
         notes.append(f"inconsistent: the formula misclassifies {train.errors} of the {train.n} "
                      f"training runs, more than the {allowed} max_error allows")
-    return Learned(formula, size_, choice, small, spec, train,
-                   dfa_states(formula, deadline=t0 + p.budget + max(0.05 * p.budget, 0.5)),
-                   time.perf_counter() - t0, complete,
-                   len(items), n_fit, n_val, tuple(notes), allowed)
+    return Learned(formula=formula, size=size_, choice=choice, smallest=small, specific=spec,
+                   train=train,
+                   dfa_states=dfa_states(formula, deadline=t0 + p.budget + max(0.05 * p.budget, 0.5)),
+                   seconds=time.perf_counter() - t0, complete=complete, n_patterns=len(items),
+                   n_fit=n_fit, n_validation=n_val, notes=tuple(notes), allowed_errors=allowed)
 
 
 #: the pattern search's clauses the general search may combine (the most rejecting first)

@@ -1,4 +1,4 @@
-"""The exact LTLf monitor: verdicts and the index where they are decided (DESIGN.md §3).
+"""The exact LTLf monitor: verdicts and the index where they are decided (docs/design.md §3).
 
 The monitor runs the mission's minimal DFA over an observation trace. ``decided_at`` is the first
 index after which no continuation can change the verdict: the DFA has entered a trap (violated

@@ -29,7 +29,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from .automaton import _natural_key
+from ..base.order import natural_key
 from .syntax import TRUE, And, Formula, Or, Prop
 from .traces import Atom, Traces
 
@@ -49,7 +49,12 @@ def size(f: Formula) -> int:
 
 
 def atom_formula(atom: Atom) -> Formula:
-    props = sorted(atom, key=_natural_key)
+    """The conjunction of the atom's propositions, in natural order.
+
+    >>> str(atom_formula(frozenset({"y10", "y2"})))
+    'y2 & y10'
+    """
+    props = sorted(atom, key=natural_key)
     out: Formula = Prop(props[0])
     for p in props[1:]:
         out = And(out, Prop(p))
@@ -57,7 +62,12 @@ def atom_formula(atom: Atom) -> Formula:
 
 
 def show_atom(atom: Atom) -> str:
-    return "&".join(sorted(atom, key=_natural_key))
+    """The atom as text, its propositions in natural order.
+
+    >>> show_atom(frozenset({"y10", "y2"}))
+    'y2&y10'
+    """
+    return "&".join(sorted(atom, key=natural_key))
 
 
 def as_atom(a: str | Iterable[str]) -> Atom:
@@ -151,7 +161,7 @@ def family_of(p: Pattern) -> Family:
 
 def singles(t: Traces) -> list[Atom]:
     """The propositions ``t`` shows somewhere, as atoms, in natural order."""
-    return [frozenset([q]) for q in sorted(set().union(*t.letters()), key=_natural_key)]
+    return [frozenset([q]) for q in sorted(set().union(*t.letters()), key=natural_key)]
 
 
 def random_atom(rng: random.Random, props: Sequence[str], width: int = 2) -> Atom:
@@ -205,7 +215,14 @@ def conjunction(clauses: Sequence[Sequence[Pattern]]) -> Formula:
 
 
 def atom_key(atom: Atom) -> tuple:
-    return (len(atom), [_natural_key(p) for p in sorted(atom, key=_natural_key)])
+    """The order of atoms everywhere in the learner: fewer propositions first, then their
+    natural order.
+
+    >>> [show_atom(a) for a in sorted([frozenset({"a", "b"}), frozenset({"y10"}),
+    ...                                frozenset({"y2"})], key=atom_key)]
+    ['y2', 'y10', 'a&b']
+    """
+    return (len(atom), [natural_key(p) for p in sorted(atom, key=natural_key)])
 
 
 def atoms_of(letters: Iterable[frozenset[str]], max_conj: int) -> set[Atom]:

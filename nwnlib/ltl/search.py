@@ -23,8 +23,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from ..base.order import natural_key
 from . import shapes  # noqa: F401  (registers the mission shapes after the first families)
-from .automaton import _natural_key
 from .cover import Item, bits, cost, flags, greedy
 from .families import Chain, Guard, Never
 from .patterns import FAMILIES, Pattern, Traces, atom_key, atoms_of
@@ -314,7 +314,7 @@ def specific(s: Search, chosen: list[Item], items: list[Item]) -> list[Item]:
     kept = ~flags(pf, len(s.pos))                                      # (|P|,) runs accepted
     shows = {p: int((s.pos.any_per_trace(s.pos.holds_at(frozenset([p]))) & kept).sum())
              for p in props}
-    for a in sorted((p for p in props if shows[p] > tolerance), key=_natural_key):
+    for a in sorted((p for p in props if shows[p] > tolerance), key=natural_key):
         for b in props:
             if b != a:
                 adds.append(s.item(Guard(frozenset([a]), b)))

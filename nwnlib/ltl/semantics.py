@@ -1,4 +1,4 @@
-"""The direct LTLf semantics on a finite trace: the reference oracle (DESIGN.md §3).
+"""The direct LTLf semantics on a finite trace: the reference oracle (docs/design.md §3).
 
 A trace is w = w_1 ... w_n, n >= 1, each w_i a set of proposition names. At position i:
 ``X φ`` needs a next position where φ holds; ``N φ`` holds at the last position or where φ holds

@@ -1,4 +1,4 @@
-"""LTLf syntax: the formula AST, the parser, the canonical printer (DESIGN.md §3; paper §III-B).
+"""LTLf syntax: the formula AST, the parser, the canonical printer (docs/design.md §3; paper §III-B).
 
 Accepted syntax, all forms equivalent: ``F``/``<>``/``◇`` eventually, ``G``/``[]``/``□`` always,
 ``X`` strong next, ``N`` weak next, ``U`` until, ``R`` release, ``!``/``~``/``¬`` not,

@@ -18,7 +18,7 @@ from functools import cached_property
 
 import numpy as np
 
-from .automaton import _natural_key
+from ..base.order import natural_key
 
 __all__ = ["Atom", "Traces"]
 
@@ -42,7 +42,7 @@ class Traces:
         """Flatten ``traces`` (non-empty sequences of sets of propositions)."""
         if props is None:
             props = sorted(set().union(*(set().union(*t) for t in traces)) if traces else set(),
-                           key=_natural_key)
+                           key=natural_key)
         props = tuple(props)
         if len(props) > 62:
             raise ValueError(f"at most 62 propositions are supported, got {len(props)}")
