@@ -34,6 +34,8 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from types import ModuleType
 
+from ..base.files import write_text_atomic
+
 __all__ = ["MODULES_ENV", "command", "main", "output_path", "project_modules"]
 
 #: names the folder that receives each stage's loaded modules (unset: nothing is recorded)
@@ -150,11 +152,9 @@ def _record(folder: Path, name: str, suffix: str | None, snapshot: Path) -> Path
     modules = dict(sorted({**project_modules(kernel), **project_modules(here)}.items()))
     executed = output_path(name, suffix)
     out = folder / f"{executed.stem}.json"
-    tmp = out.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps({"notebook": (NOTEBOOKS / f"{name}.ipynb").as_posix(),
-                               "executed": executed.as_posix(), "modules": modules},
-                              indent=1) + "\n")
-    tmp.replace(out)
+    write_text_atomic(out, json.dumps({"notebook": (NOTEBOOKS / f"{name}.ipynb").as_posix(),
+                                       "executed": executed.as_posix(), "modules": modules},
+                                      indent=1) + "\n")
     return out
 
 

@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from ..base.files import write_text_atomic
 from ..core.env import load as load_env
 from ..data import authors, trajlog
 from .config import Params, load_params, scaled
@@ -223,7 +224,7 @@ def train_case(params: Params, case: str, data_dir: str | Path, model_path: str 
              "test_indices": test_idx, "test_metrics": test, "split": split, "case": case}
     Path(model_path).parent.mkdir(parents=True, exist_ok=True)
     detectors.save(model_path, result, params.train, extra, replace=True)
-    trajlog.write_text_atomic(f"{model_path}.curves.csv", train.curves_csv(result.history))
+    write_text_atomic(f"{model_path}.curves.csv", train.curves_csv(result.history))
     return {"case": case, "n": len(y), "split": split, "model": rounded(test),
             "monitor": rounded(train.metrics(y_test, p_mon, 0.5)),
             "bag_of_transitions": rounded(train.metrics(y_test, p_bag, 0.5)),

@@ -40,7 +40,7 @@ from typing import Any, TextIO
 
 import yaml
 
-from ..data.trajlog import write_text_atomic
+from ..base.files import write_text_atomic
 from ..detect.progress import duration
 
 __all__ = ["STAGE_OVERHEAD", "Progress", "cli", "expected_seconds", "plan", "recorded_seconds",

@@ -25,7 +25,7 @@ from functools import cache
 from pathlib import Path
 from typing import Any
 
-from ..data.trajlog import write_text_atomic
+from ..base.files import write_text_atomic
 from .config import Params
 
 __all__ = ["cpu_model", "record", "write_metrics"]
