@@ -733,6 +733,66 @@ stages:
       - figures/metrics/mine_published.json:
           cache: false
 
+  # online detection of Table I's test splits (beyond the paper): each case with the mined formula
+  # of its normal mission (low_level follows forbidden_zone's: the monitors see no timing)
+  online:
+    foreach:
+      forbidden_zone: figures/metrics/mine_forbidden_zone.json
+      sequentiality: figures/metrics/mine_sequentiality.json
+      mutual_exclusion: figures/metrics/mine_mutual_exclusion.json
+      conditional_access: figures/metrics/mine_conditional_access.json
+      simultaneity: figures/metrics/mine_simultaneity.json
+      recurrency: figures/metrics/mine_recurrency.json
+      low_level: figures/metrics/mine_forbidden_zone.json   # its normal mission is forbidden_zone's
+    do:
+      cmd: >-
+        python -m nwnlib.experiments.notebook 12_watch_online ${key}
+        -p scale ${scale} -p case ${key} -p datasets_dir ../build/datasets
+        -p models_dir ../build/models -p mined ../${item} -p figures_dir ../figures
+      deps:
+        - notebooks/12_watch_online.ipynb
+        - build/datasets/${key}
+        - build/models/${key}.pt
+        - build/models/team_${key}.pt
+        - ${item}
+        - nwnlib/__init__.py
+        - nwnlib/base
+        - nwnlib/core
+        - nwnlib/data/__init__.py
+        - nwnlib/data/authors.py
+        - nwnlib/data/cases.py
+        - nwnlib/data/durations.py
+        - nwnlib/data/generate.py
+        - nwnlib/data/mine.py
+        - nwnlib/data/outputs.py
+        - nwnlib/data/stream.py
+        - nwnlib/data/trajlog.py
+        - nwnlib/detect
+        - nwnlib/experiments/__init__.py
+        - nwnlib/experiments/config.py
+        - nwnlib/experiments/notebook.py
+        - nwnlib/experiments/parallel.py
+        - nwnlib/experiments/pipeline.py
+        - nwnlib/experiments/runtime.py
+        - nwnlib/experiments/watching.py
+        - nwnlib/lowlevel/__init__.py
+        - nwnlib/lowlevel/params.py
+        - nwnlib/ltl
+      params:
+        - scale
+        - seed
+        - train.seed
+        - train.val_fraction
+        - train.test_fraction
+        - online
+      outs:
+        - build/notebooks/12_watch_online_${key}.ipynb
+        - figures/online_${key}.png:
+            cache: false
+      metrics:
+        - figures/metrics/online_${key}.json:
+            cache: false
+
   table1:
     cmd: >-
       python -m nwnlib.experiments.notebook 11_report_table1
@@ -759,6 +819,13 @@ stages:
       - figures/metrics/train_team_simultaneity.json
       - figures/metrics/train_team_recurrency.json
       - figures/metrics/train_team_low_level.json
+      - figures/metrics/online_forbidden_zone.json
+      - figures/metrics/online_sequentiality.json
+      - figures/metrics/online_mutual_exclusion.json
+      - figures/metrics/online_conditional_access.json
+      - figures/metrics/online_simultaneity.json
+      - figures/metrics/online_recurrency.json
+      - figures/metrics/online_low_level.json
       - nwnlib/__init__.py
       - nwnlib/base
       - nwnlib/core
@@ -778,6 +845,7 @@ stages:
       - nwnlib/experiments/parallel.py
       - nwnlib/experiments/pipeline.py
       - nwnlib/experiments/report.py
+      - nwnlib/experiments/watching.py
       - nwnlib/lowlevel/__init__.py
       - nwnlib/lowlevel/params.py
       - nwnlib/ltl
@@ -803,4 +871,12 @@ stages:
       - figures/mined_efficiency_wide.md:
           cache: false
       - figures/mined_efficiency_wide.csv:
+          cache: false
+      - figures/online.md:
+          cache: false
+      - figures/online.csv:
+          cache: false
+      - figures/online_wide.md:
+          cache: false
+      - figures/online_wide.csv:
           cache: false

@@ -125,6 +125,9 @@ parallel:              # nwnlib.experiments.parallel: independent fits side by s
   workers: 2           # fits at a time; keep workers x threads <= cores. The tables are the same
                        # bytes for any value (each fit keeps its seed and threads)
   threads: 1           # threads per fit there (in place of train.threads; it rounds the matmuls)
+online:                # notebook 12: online detection of Table I's test splits (beyond the paper)
+  false_alarms: 0.01   # share of normal validation runs allowed an alarm: the learned detectors'
+                       # prefix thresholds
 smoke:                 # what `scale: smoke` shrinks: the whole graph in a few minutes
   n: 40
   epochs: 1

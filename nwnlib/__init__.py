@@ -36,15 +36,15 @@ MODULES: dict[str, str] = {
     "env": "core", "petri": "core", "nwn": "core", "guidance": "core",
     "trajlog": "data", "cases": "data", "generate": "data", "replay": "data",
     "durations": "data", "authors": "data", "mine": "data", "outputs": "data",
-    "benchmark_traces": "data",
+    "benchmark_traces": "data", "stream": "data",
     "encoding": "detect", "model": "detect", "train": "detect", "detector_params": "detect",
     "baselines": "detect", "attribution": "detect", "localise": "detect", "oracle": "detect",
     "conditioned": "detect", "state": "detect", "team": "detect", "detectors": "detect",
-    "progress": "detect", "families": "detect",
+    "progress": "detect", "families": "detect", "online": "detect", "delays": "detect",
     "config": "experiments", "pipeline": "experiments", "beyond": "experiments",
     "report": "experiments", "plots": "experiments", "mining": "experiments",
     "parallel": "experiments", "reproduce": "experiments", "runtime": "experiments",
-    "notebook": "experiments",
+    "notebook": "experiments", "watching": "experiments",
 }
 
 __all__ = ["MODULES", "__version__", *MODULES]

@@ -7,7 +7,8 @@ trajectory log), ``cases`` (the registered cases and their missions), ``generate
 dataset directory), ``replay`` (validate a log against the NWN model), ``simulate`` (VMAS
 duration tables, replays and GIFs), ``train`` (a detector: the paper's Transformer, its
 ablations, or the team detector), ``evaluate`` (a detector's metrics on a dataset), ``detect``
-(score a log's trajectories, with ``--explain`` the step and robot to blame), ``mine`` (learn
+(score a log's trajectories, with ``--explain`` the step and robot to blame), ``watch`` (judge
+runs while they happen: a JSON line per alarm, at the earliest step, with a witness), ``mine`` (learn
 the mission, an LTLf formula, from labelled runs or benchmark traces), ``authors-dataset`` (a
 dataset directory from a published log), ``reproduce`` (the pipeline: ``dvc repro``).
 
@@ -556,6 +557,138 @@ def _cmd_detect(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_watch(sub: argparse._SubParsersAction) -> None:
+    """``nwn watch``: its sub-parser and flags."""
+    p = sub.add_parser("watch", help="judge runs while they happen: one JSON line per alarm",
+                       description="Judge every run of SOURCE step by step and print one JSON "
+                                   "line per alarm as soon as it is raised: {run, step, detector, "
+                                   "robots, witness}. At most one alarm per run and detector; "
+                                   "the monitors raise it after the first step after which no "
+                                   "continuation satisfies the formula (or at the end of a run "
+                                   "that ends unsatisfied), the learned detectors after the "
+                                   "first step whose score reaches the threshold.")
+    p.add_argument("source", metavar="SOURCE", help="a log in the authors' format or the JSON-"
+                   "lines step form (docs/semantics.md); - for standard input")
+    p.add_argument("--env", required=True, help="environment YAML or shipped name (the team's "
+                   "start places and labels)")
+    p.add_argument("--semantics", choices=["post", "renew"], default="post",
+                   help="observation semantics of the monitors (post)")
+    p.add_argument("--mission", metavar="FORMULA", help="monitor this LTLf formula exactly "
+                   "(detector monitor)")
+    p.add_argument("--mined", metavar="FILE.json", help="monitor the formula nwn mine wrote "
+                   "(detector mined)")
+    p.add_argument("--model", metavar="CHECKPOINT", action="append", default=[],
+                   help="a team or paper detector checkpoint, scored after every step "
+                        "(repeatable, one per family)")
+    p.add_argument("--validation", metavar="DIR", help="dataset directory whose normal runs "
+                   "choose each --model's threshold (the checkpoint's own validation split when "
+                   "it was trained on this directory)")
+    p.add_argument("--false-alarms", type=float, default=0.01,
+                   help="share of normal runs with an alarm the threshold allows (0.01)")
+    p.add_argument("--threshold", type=float, help="instead of --validation: the score at "
+                   "which one --model raises its alarm")
+    p.add_argument("--threads", type=int, default=1, help="torch threads of the --model "
+                   "detectors (1: a step's small operations gain nothing from more)")
+    p.add_argument("--follow", action="store_true", help="SOURCE is still being written: read "
+                   "on at its end (like tail -f) until interrupted or --idle-exit")
+    p.add_argument("--idle-exit", type=float, metavar="SECONDS",
+                   help="with --follow: stop after this long without new lines")
+    p.add_argument("--form", choices=["auto", "log", "jsonl"], default="auto",
+                   help="SOURCE's form (auto: JSON lines when its first line opens with {)")
+    p.add_argument("--summary", action="store_true", help="also one line at the end of each run: "
+                   "{run, end: true, verdict, steps, alarms}")
+    p.set_defaults(func=_cmd_watch)
+
+
+def _watch_learned(args: argparse.Namespace, env):
+    """The --model detectors with their thresholds (chosen before any run is read)."""
+    from .data import trajlog
+    from .detect import detectors, online
+
+    if not args.model:
+        if args.validation or args.threshold is not None:
+            raise ValueError(f"--{'validation' if args.validation else 'threshold'}: for --model")
+        return []
+    if args.threshold is not None and (len(args.model) > 1 or args.validation):
+        raise ValueError("--threshold: one --model and no --validation")
+    if args.threshold is None and not args.validation:
+        raise ValueError("--model: give --validation DIR (its normal runs choose the threshold "
+                         "for --false-alarms) or --threshold SCORE")
+    _at_least(args.threads, "--threads")
+    import torch
+
+    torch.set_num_threads(args.threads)
+    start = {r.id: env.place_id(r.start) for r in env.robots}
+    loaded = [detectors.load(m) for m in args.model]
+    seen = Counter(d.family for d in loaded)
+    if max(seen.values()) > 1:
+        raise ValueError(f"--model: one checkpoint per family, got {dict(seen)}")
+    if args.threshold is not None:
+        return [online.Learned(loaded[0], args.threshold, start)]
+    data = trajlog.read_dataset(args.validation)
+    out = []
+    for path, d in zip(args.model, loaded, strict=True):
+        runs, where = online.validation_normal_runs(d, data)
+        if not runs:
+            raise ValueError(f"--validation {args.validation}: no normal run (label 0) {where}")
+        t = online.prefix_threshold(online.Learned(d, 0.0, start).prefix_scores(runs),
+                                    args.false_alarms)
+        print(f"nwn watch: {path}: threshold {t:.6f} for {args.false_alarms:g} false alarms per "
+              f"normal run, on {len(runs)} normal runs {where}", file=sys.stderr)
+        out.append(online.Learned(d, t, start))
+    return out
+
+
+def _cmd_watch(args: argparse.Namespace) -> int:
+    import json as _json_mod
+
+    from . import ltl
+    from .core.env import load as load_env
+    from .data import stream
+    from .detect import online
+
+    if args.idle_exit is not None and (not args.follow or args.idle_exit <= 0):
+        raise ValueError("--idle-exit: a positive number of seconds, with --follow")
+    if args.follow and args.source == "-":
+        raise ValueError("--follow: for a file; standard input is read until it ends")
+    if args.source != "-" and not os.path.isfile(args.source):
+        raise ValueError(f"{args.source}: no such file")
+    if not 0 <= args.false_alarms < 1:
+        raise ValueError(f"--false-alarms: expected a share in [0, 1), got {args.false_alarms}")
+    env = load_env(args.env)
+    formulas = {}
+    if args.mission:
+        try:
+            formulas["monitor"] = ltl.parse(args.mission)
+        except ltl.LTLSyntaxError as exc:
+            raise ValueError(f"--mission: {exc}") from None
+    if args.mined:
+        formulas["mined"] = online.mined_formula(args.mined)
+    learned = _watch_learned(args, env)
+    if not formulas and not learned:
+        raise ValueError("give a detector: --mission FORMULA, --mined FILE.json or --model "
+                         "CHECKPOINT")
+    monitors = online.Monitors(formulas, env, args.semantics) if formulas else None
+    label = "<stdin>" if args.source == "-" else args.source
+    watch = online.Watch(monitors, learned, label, summary=args.summary,
+                         stepwise=args.follow or args.source == "-",
+                         warn=lambda m: print(f"nwn: warning: {m}", file=sys.stderr, flush=True))
+    out = sys.stdout
+    events = stream.events(args.source, follow=args.follow, form=args.form,
+                           idle_exit=args.idle_exit, label=label)
+    for event in events:
+        for line in watch.feed(event):
+            out.write(_json_mod.dumps(line) + "\n")
+            out.flush()
+    for line in watch.close():
+        out.write(_json_mod.dumps(line) + "\n")
+    out.flush()
+    c = watch.counts
+    print(f"nwn watch: {c['runs']} runs, {c['steps']} steps, {c['alarms']} alarms"
+          + (f", {c['unreadable']} unreadable runs" if c["unreadable"] else ""), file=sys.stderr)
+    return 0
+
+
 def _add_authors_dataset(sub: argparse._SubParsersAction) -> None:
     """``nwn authors-dataset``: its sub-parser and flags."""
     p = sub.add_parser("authors-dataset", help="a dataset directory from an authors' log and "
@@ -689,7 +822,7 @@ def _add_reproduce(sub: argparse._SubParsersAction) -> None:
 
 #: the commands in the order ``nwn --help`` lists them: each adds its flags beside its function
 COMMANDS = (_add_env, _add_log, _add_cases, _add_generate, _add_replay, _add_simulate, _add_train,
-            _add_evaluate, _add_detect, _add_mine, _add_authors_dataset, _add_reproduce)
+            _add_evaluate, _add_detect, _add_watch, _add_mine, _add_authors_dataset, _add_reproduce)
 
 
 def build_parser() -> argparse.ArgumentParser:

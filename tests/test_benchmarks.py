@@ -535,6 +535,31 @@ def _check_ltlf(out: str, tmp: Path) -> None:
     assert len([line for line in out.splitlines() if "traces" in line and "_n20_" in line]) == 6
 
 
+def _check_watch(out: str, tmp: Path) -> None:
+    """``bench_watch.py`` at toy size: the online and offline routes flag the same runs (and the
+    monitor step without Watch too), batch and stepwise team alarms agree, every throughput
+    figure parses and is positive, the split names a bottleneck, and every latency line (in
+    process with and without the team detector, and through the command) has its quantiles."""
+    assert out.count("agree: yes") == 3 and "agree: no" not in out
+    rates = re.findall(r"^(?:online|offline) .*: [\d.]+ s, ([\d,]+) observations/s", out, re.M)
+    assert len(rates) == 2 and all(int(r.replace(",", "")) > 0 for r in rates)
+    assert len(re.findall(r"^  \+? ?.*: [\d.]+ s cumulative, ", out, re.M)) == 4
+    assert re.search(r"^bottleneck: \w", out, re.M)
+    team = re.findall(r"^(batch|stepwise) \(stepwise=(?:False|True).*: [\d.]+ s, ([\d,]+) steps/s",
+                      out, re.M)
+    assert [k for k, _ in team] == ["batch", "stepwise"]
+    assert all(int(v.replace(",", "")) > 0 for _, v in team)
+    assert re.search(r"^cuda: ", out, re.M)
+    lat = re.findall(r"^latency (.*?): median ([\d.]+) ms, p90 ([\d.]+) ms, max ([\d.]+) ms "
+                     r"over (\d+) alarms", out, re.M)
+    names = [n for n, *_ in lat]
+    assert "monitors (in process)" in names and any(n.startswith("nwn watch --follow") for n in names)
+    for _, med, p90, mx, k in lat:
+        assert 0 <= float(med) <= float(p90) <= float(mx) and int(k) >= 1
+    goals = [line for line in out.splitlines() if line.startswith("goal ")]
+    assert len(goals) == 3 and all(re.search(r": (?:\w+ )?(?:met|NOT met) \(", g) for g in goals)
+
+
 @dataclass(frozen=True)
 class Toy:
     """One toy-size run of a benchmark: ``main(argv)`` (``{tmp}`` the test's folder, ``{root}``
@@ -579,6 +604,10 @@ TOYS = [
         _check_replay),
     Toy("ltlf_families", ("{tmp}/out", "--only", "Subword,Hamming", "--max-traces", "20", "--gzip",
                           "--force"), (), _check_ltlf, _setup_ltlf),
+    Toy("bench_watch", ("--n", "20", "--steps", "3000", "--team-steps", "300", "--repeat", "1",
+                        "--latency-runs", "4", "--team-interval", "5", "--epochs", "1", "--threads",
+                        "2", "--seed", "0"),
+        ("1", "2", "3"), _check_watch),
 ]
 
 

@@ -432,8 +432,16 @@ def _model_cmd(command: str, make: Callable[[Ctx], Path]) -> Callable[[Ctx], lis
         m = str(make(ctx))
         if command == "evaluate":
             return ["evaluate", "--model", m, "--data", str(ctx.art.dataset)]
+        if command == "watch":
+            return ["watch", str(ctx.art.log), "--env", "shopping_mall", "--model", m,
+                    "--threshold", "0.5"]
         return ["detect", "--model", m, str(ctx.art.log)]
     return argv
+
+
+def _watch(*extra: str | Callable[[Ctx], str]) -> Callable[[Ctx], list[str]]:
+    return lambda ctx: ["watch", str(ctx.art.log), "--env", "shopping_mall",
+                        *[e(ctx) if callable(e) else e for e in extra]]
 
 
 GENERATE = ["generate", "--case", "forbidden_zone", "--n", "10", "--seed", "0"]
@@ -545,7 +553,23 @@ CASES: list[Case] = [
          (("my_files", OUT),), max_seconds=5),
     # -- checkpoints ------------------------------------------------------------------------
     *[Case(f"{cmd}_model_{kind}", _model_cmd(cmd, make), (name,))
-      for kind, (make, name) in BAD_MODELS.items() for cmd in ("evaluate", "detect")],
+      for kind, (make, name) in BAD_MODELS.items() for cmd in ("evaluate", "detect", "watch")],
+    # -- nwn watch: its detectors and thresholds are checked before any run is read
+    Case("watch_mined_without_formula",
+         _watch("--mined", lambda c: str(c.write("mined.json", '{"train": {}}'))),
+         ("mined.json", "'formula'")),
+    Case("watch_mined_not_json", _watch("--mined", lambda c: str(c.write("m.json", "F y1"))),
+         ("--mined", "m.json")),
+    Case("watch_mined_bad_formula",
+         _watch("--mined", lambda c: str(c.write("bad.json", '{"formula": "F (y1"}'))),
+         ("bad.json", "'formula'", "column")),
+    Case("watch_validation_not_a_dataset",
+         _watch("--model", lambda c: str(c.art.team), "--validation", lambda c: _folder(c, "val")),
+         ("val",)),
+    Case("watch_source_missing", lambda c: ["watch", "no_such.txt", "--env", "shopping_mall",
+                                            "--mission", MISSION], ("no_such.txt",)),
+    Case("watch_env_unknown", _watch("--env", "no_such_map", "--mission", MISSION),
+         ("no_such_map",)),
     # -- generate --out: never the working directory, a folder above it, a user's folder or file
     Case("generate_out_cwd", _gen(lambda c: "."), ((OUT, "working directory"),)),
     Case("generate_out_cwd_absolute", _gen(lambda c: str(c.cwd)), ((OUT, "{cwd}"),)),

@@ -172,9 +172,9 @@ def test_github_anchors():
     assert cited_sections("§3, §5") == [3, 5]
 
 
-def test_the_design_has_its_ten_sections_in_order():
-    sections = design_sections()
-    assert list(sections) == list(range(1, 11)), sections
+def test_the_design_has_its_sections_in_order():
+    sections = design_sections()   # numbered 1..n, none skipped (they are never renumbered)
+    assert list(sections) == list(range(1, 12)), sections
 
 
 def test_the_checks_see_old_and_new_citations():

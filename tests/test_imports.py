@@ -39,7 +39,7 @@ ALLOWED: dict[str, set[str]] = {
 DETECT_FORBIDDEN = {"nwnlib.core.nwn", "nwnlib.core.petri", "nwnlib.core.guidance",
                     "nwnlib.data.generate", "nwnlib.data.replay"}
 #: inside data, the log side (what the detectors import) does not import the nets.
-LOG_SIDE = {"nwnlib.data.trajlog", "nwnlib.data.cases", "nwnlib.data.durations",
+LOG_SIDE = {"nwnlib.data.trajlog", "nwnlib.data.cases", "nwnlib.data.durations", "nwnlib.data.stream",
             "nwnlib.data.authors", "nwnlib.data.outputs"}
 
 

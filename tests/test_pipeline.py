@@ -196,21 +196,24 @@ def test_smoke_repro_writes_every_declared_figure(smoke_repo):
     params = yaml.safe_load((smoke_repo / "params.yaml").read_text())
     declared = []
     for stage in stages.values():
-        items = [None]
-        if "foreach" in stage:   # "${section.key}" of params.yaml
+        items: list[tuple[str, str] | None] = [None]   # (${key}, ${item}) of each instance
+        if isinstance(stage.get("foreach"), dict):       # a mapping written in dvc.yaml
+            items = [(str(k), str(v)) for k, v in stage["foreach"].items()]
+        elif "foreach" in stage:   # "${section.key}" of params.yaml
             section, key = stage["foreach"].strip("${}").split(".")
-            items = [str(v) for v in params[section][key]]
+            items = [(str(v), str(v)) for v in params[section][key]]
         body = stage.get("do", stage)
         for item in items:
             for key in ("outs", "metrics", "plots"):
                 for out in body.get(key, []):
                     path = next(iter(out)) if isinstance(out, dict) else out
                     if item is not None:
-                        path = path.replace("${item}", item)
+                        path = path.replace("${key}", item[0]).replace("${item}", item[1])
                     if path.startswith("figures/"):
                         declared.append(path)
     assert len(declared) > 60 and "figures/metrics/ablation_layers_1.json" in declared
     assert "figures/table2.md" in declared and "figures/metrics/beyond.json" in declared
+    assert "figures/metrics/online_low_level.json" in declared
     for path in declared:
         f = smoke_repo / path
         assert f.is_file() and f.stat().st_size > 0, path

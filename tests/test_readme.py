@@ -43,7 +43,7 @@ def readme_commands() -> list[list[str]]:
     import shlex
 
     section = (ROOT / "README.md").read_text().split("## Command line", 1)[1]
-    block = re.search(r"```sh\n(.*?)```", section, flags=re.S).group(1)
+    block = re.search(r"```sh\n(.*?)```", section, flags=re.S).group(1).replace("\\\n", " ")
     return [shlex.split(line, comments=True) for line in block.splitlines() if line.strip()]
 
 
@@ -62,7 +62,8 @@ def test_readme_command_line_examples_run_and_leave_a_clone_clean(tmp_path):
 
     commands = readme_commands()
     assert [c[0] for c in commands] == ["nwn"] * len(commands) and len(commands) >= 9
-    assert {"generate", "simulate", "train", "evaluate", "detect", "mine"} <= {c[1] for c in commands}
+    assert {"generate", "simulate", "train", "evaluate", "detect", "mine", "watch"} <= {
+        c[1] for c in commands}
     clone = tmp_path / "clone"
     subprocess.run(["git", "clone", "-q", str(ROOT), str(clone)], check=True)
     for argv in commands:

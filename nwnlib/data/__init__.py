@@ -5,9 +5,10 @@ paper's seven cases), ``durations`` (duration tables), ``generate`` (random-poli
 the NWN with exact labels), ``replay`` (checking a log against the nets), ``authors`` (the
 authors' published files and their recovered missions), ``mine`` (the mission learner on logs),
 ``outputs`` (where a file or folder may be written, and writing it atomically),
-``benchmark_traces`` (the LTLf-learning benchmark suite's JSON trace files).
+``benchmark_traces`` (the LTLf-learning benchmark suite's JSON trace files), ``stream`` (the run
+streams ``nwn watch`` reads: a log or JSON lines, followed while written).
 
 Layer rule: imports ``nwnlib.ltl`` and ``nwnlib.core``; never torch, vmas or ompl. ``trajlog``,
-``cases``, ``durations``, ``authors`` and ``outputs`` do not import the nets, so the detectors can
+``cases``, ``durations``, ``authors``, ``outputs`` and ``stream`` do not import the nets, so the detectors can
 read logs without loading them.
 """

@@ -49,6 +49,7 @@ __all__ = [
     "Dataset",
     "Duration",
     "Step",
+    "StepParser",
     "Trajectory",
     "TrajlogError",
     "format_action",
@@ -263,6 +264,30 @@ def _diagnose(text: str) -> tuple[int, str]:
     except _Found as f:
         return f.index + 1, f.what
     return 1, "malformed action"  # pragma: no cover - the regex and the scanner agree
+
+
+class StepParser:
+    """Step lines parsed one at a time, as a stream brings them (``nwn watch``): cached like
+    the file readers; a bad line is a :class:`TrajlogError` naming ``path``, line and column.
+
+    >>> parse = StepParser("log")
+    >>> [a.p_end for a in parse("r1(5):p9(y4),p6(y3)-r2(6):p9(y4),p8(y8)", 1)]
+    [6, 8]
+    >>> parse("r1(5):p9(y4),p6", 7)
+    Traceback (most recent call last):
+    ...
+    nwnlib.data.trajlog.TrajlogError: log:7:16: expected '(' before the end labels: 'r1(5):p9(y4),p6'
+    """
+
+    def __init__(self, path: str = "<stream>"):
+        self.path = path
+        self._get = _ActionCache().__getitem__
+
+    def __call__(self, text: str, line: int) -> Step:
+        try:
+            return tuple(map(self._get, text.split("-")))
+        except _BadAction:
+            raise _error_in_line(self.path, line, text) from None
 
 
 def _digit(c: str) -> bool:

@@ -7,10 +7,12 @@ a flag comes from), ``oracle`` (the likelihood-ratio reference of the generator'
 ``conditioned`` (a detector conditioned on the mission), ``state`` and ``team`` (the team detector:
 step tokens of the team's state and timing, a GRU), ``families`` (the registry of detector
 families: what each plugs into ``train``'s one recipe, ``prepare`` / ``run``), ``detectors``
-(every family behind one interface), ``progress`` (a fit's epochs as lines or a bar).
+(every family behind one interface), ``progress`` (a fit's epochs as lines or a bar),
+``online`` (``nwn watch``: alarms while a run happens, at the earliest step, with a witness) and
+``delays`` (online detection's ground truth, the earliest detectable step, and its delays).
 
 Layer rule: imports ``nwnlib.ltl``, ``nwnlib.core.env`` and the log side of ``nwnlib.data``
-(``trajlog``, ``cases``, ``durations``, ``authors``); the detectors work on logs, never on nets
-or the simulators (not ``core.nwn``, ``core.petri``, ``data.generate``, ``data.replay`` or
-``nwnlib.lowlevel``). torch lives in this layer.
+(``trajlog``, ``cases``, ``durations``, ``authors``, ``stream``; ``mine``'s start labels); the
+detectors work on logs, never on nets or the simulators (not ``core.nwn``, ``core.petri``,
+``data.generate``, ``data.replay`` or ``nwnlib.lowlevel``). torch lives in this layer.
 """

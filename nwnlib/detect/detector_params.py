@@ -75,6 +75,9 @@ class TeamConfig:
     patience: int = 10           # early stopping on the validation loss
     permute: bool = True         # training: the robot slots of each batch in a random order
     seen: bool = True            # tokens also carry the labels observed so far
+    counts: bool = False         # ... and how often each label was entered so far, log(1 + n)
+    rounds: bool = False         # ... and per ordered pair of labels a, b the rounds a -> b so
+                                 # far: entries of b with an entry of a since b's previous one
 
     def __post_init__(self) -> None:
         for k in ("d_model", "layers", "place_dim", "head_hidden", "epochs", "patience"):

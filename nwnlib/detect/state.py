@@ -43,8 +43,8 @@ import torch
 from ..base.order import natural_key
 from ..data.trajlog import Trajectory
 
-__all__ = ["ROBOT_FEATURES", "StateBatch", "StateVocabulary", "encode_states", "feature_layout",
-           "feature_width", "state_features"]
+__all__ = ["ROBOT_FEATURES", "StateBatch", "StateTracker", "StateVocabulary", "encode_states",
+           "feature_layout", "feature_width", "state_features"]
 
 #: the per-robot blocks of a step token's features, in order, one column per robot slot each:
 #: moved, timing residual z, running sum of z, unknown move (the rest: :func:`feature_layout`).
@@ -177,57 +177,85 @@ def state_features(traj: Trajectory, v: StateVocabulary, index: int = 0
                    ) -> tuple[np.ndarray, np.ndarray]:
     """``(places (T, R) int64, features (T, feature_width) float32)`` of one trajectory:
     place ids are 1-based indices into ``v.place_ids`` (0: padding)."""
-    slot = {r: i for i, r in enumerate(v.robots)}
-    pidx = {p: i for i, p in enumerate(v.place_ids)}
-    lidx = {y: i for i, y in enumerate(v.labels)}
-    n_r, lay = v.n_robots, feature_layout(v)
-    here = [v.default_start.get(r, v.place_ids[0]) for r in v.robots]
+    here = {r: v.default_start.get(r, v.place_ids[0]) for r in v.robots}
     seen: set[int] = set()
-    for k, step in enumerate(traj):   # each robot's place before its first move
+    for step in traj:   # each robot's place before its first move
+        for a in step:
+            if a.robot not in seen and a.robot in here:
+                seen.add(a.robot)
+                here[a.robot] = a.p_start
+    tracker = StateTracker(v, here, index)
+    t = len(traj)
+    places = np.zeros((t, v.n_robots), dtype=np.int64)                        # (T, R)
+    feats = np.zeros((t, feature_width(v)), dtype=np.float32)                  # (T, F)
+    for k, step in enumerate(traj):
+        tracker.feed(step, places[k], feats[k])
+    return places, feats
+
+
+class StateTracker:
+    """The step tokens of one run, one step at a time (``nwn watch`` reads runs as they
+    happen; :func:`state_features` is this over a whole run): ``here`` is every robot's place
+    before the run (robot id -> place id; :func:`state_features` takes each robot's first move's
+    start, online it is the environment's start)."""
+
+    def __init__(self, v: StateVocabulary, here: dict[int, int], index: int = 0):
+        self.v, self.index, self.k = v, index, 0
+        self.slot = {r: i for i, r in enumerate(v.robots)}
+        self.pidx = {p: i for i, p in enumerate(v.place_ids)}
+        self.lidx = {y: i for i, y in enumerate(v.labels)}
+        lay = feature_layout(v)
+        self.o_moved, self.o_z, self.o_run, self.o_unk = (lay[k].start for k in ROBOT_FEATURES)
+        self.o_obs, self.o_ent, self.o_occ = (lay["observed"].start, lay["entered"].start,
+                                              lay["occupancy"].start)
+        self.width = lay["occupancy"].stop
+        self.here = [here.get(r, v.default_start.get(r, v.place_ids[0])) for r in v.robots]
+        self.zsum, self.count = np.zeros(v.n_robots), np.zeros(v.n_robots)
+
+    def feed(self, step, places: np.ndarray | None = None, row: np.ndarray | None = None
+             ) -> tuple[np.ndarray, np.ndarray]:
+        """The next step's ``(places (R,), features (F,))``, written into ``places`` and
+        ``row`` when given (zeros); an unknown robot or place is an error naming the step."""
+        v, k, slot, pidx, lidx = self.v, self.k, self.slot, self.pidx, self.lidx
         for a in step:
             if a.robot not in slot:
-                raise ValueError(f"trajectory {index}, step {k}: robot r{a.robot} is not in the "
-                                 f"detector's team ({', '.join(f'r{r}' for r in v.robots)})")
+                raise ValueError(f"trajectory {self.index}, step {k}: robot r{a.robot} is not in "
+                                 f"the detector's team ({', '.join(f'r{r}' for r in v.robots)})")
             for p in (a.p_start, a.p_end):
                 if p not in pidx:
-                    raise ValueError(f"trajectory {index}, step {k}: place p{p} (move p{a.p_start}"
-                                     f" -> p{a.p_end} of r{a.robot}) is not a place of the "
-                                     f"detector's map ({v.n_places} places)")
-            if a.robot not in seen:
-                seen.add(a.robot)
-                here[slot[a.robot]] = a.p_start
-    t = len(traj)
-    places = np.zeros((t, n_r), dtype=np.int64)                                 # (T, R)
-    feats = np.zeros((t, lay["occupancy"].stop), dtype=np.float32)                # (T, F)
-    o_moved, o_z, o_run, o_unk = (lay[k].start for k in ROBOT_FEATURES)
-    o_obs, o_ent, o_occ = lay["observed"].start, lay["entered"].start, lay["occupancy"].start
-    zsum, count = np.zeros(n_r), np.zeros(n_r)
-    for k, step in enumerate(traj):
-        row = feats[k]
+                    raise ValueError(f"trajectory {self.index}, step {k}: place p{p} (move "
+                                     f"p{a.p_start} -> p{a.p_end} of r{a.robot}) is not a place "
+                                     f"of the detector's map ({v.n_places} places)")
+        if places is None:
+            places = np.zeros(v.n_robots, dtype=np.int64)                      # (R,)
+        if row is None:
+            row = np.zeros(self.width, dtype=np.float32)                       # (F,)
+        here, zsum, count, n_r = self.here, self.zsum, self.count, v.n_robots
         for a in step:
             i = slot[a.robot]
             here[i] = a.p_end
-            row[o_moved + i] = 1.0
+            row[self.o_moved + i] = 1.0
             stats = v.moves.get((a.p_start, a.p_end))
             if stats is None:
-                row[o_unk + i] = 1.0
+                row[self.o_unk + i] = 1.0
                 v.unknown[f"p{a.p_start}->p{a.p_end}"] += 1
             else:
                 z = (math.log(max(float(a.duration), 1e-3)) - stats[0]) / stats[1]
-                row[o_z + i] = z
+                row[self.o_z + i] = z
                 zsum[i] += z
                 count[i] += 1
             for y in a.y_end:
                 if y in lidx:
-                    row[o_ent + lidx[y]] = 1.0
-        row[o_run:o_run + n_r] = zsum / np.sqrt(np.maximum(count, 1))
+                    row[self.o_ent + lidx[y]] = 1.0
+        row[self.o_run:self.o_run + n_r] = zsum / np.sqrt(np.maximum(count, 1))
         for i, p in enumerate(here):
-            places[k, i] = pidx[p] + 1
-            row[o_occ + pidx[p]] += 1.0 / n_r
+            places[i] = pidx[p] + 1
+            row[self.o_occ + pidx[p]] += 1.0 / n_r
             for y in v.place_labels.get(p, ()):
                 if y in lidx:
-                    row[o_obs + lidx[y]] = 1.0
-    return places, feats
+                    row[self.o_obs + lidx[y]] = 1.0
+        self.k += 1
+        return places, row
 
 
 @dataclass(frozen=True)

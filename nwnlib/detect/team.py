@@ -38,7 +38,7 @@ from .detector_params import TeamConfig, TrainConfig
 from .state import ROBOT_FEATURES, StateBatch, StateVocabulary, encode_states, feature_layout, feature_width
 
 __all__ = ["FORMAT", "RECIPE", "TeamConfig", "TeamDetector", "explain", "fit",
-           "predict", "save_checkpoint", "step_lengths"]
+           "predict", "predict_prefixes", "save_checkpoint", "step_lengths"]
 
 FORMAT = "nwnlib-team-1"
 
@@ -50,10 +50,14 @@ class TeamDetector(nn.Module):
         super().__init__()
         self.config = config
         self.n_robots, self.n_labels = vocab.n_robots, len(vocab.labels)
-        self.observed = feature_layout(vocab)["observed"]   # the labels observed after each step
+        layout = feature_layout(vocab)
+        self.observed = layout["observed"]   # the labels observed after each step
+        self.entered = layout["entered"]     # the labels the movers entered in each step
         self.place_emb = nn.Embedding(vocab.n_places + 1, config.place_dim, padding_idx=0)
         self.width = (vocab.n_robots * config.place_dim + feature_width(vocab)
-                      + (self.n_labels if config.seen else 0))
+                      + (self.n_labels if config.seen else 0)
+                      + (self.n_labels if config.counts else 0)
+                      + (self.n_labels ** 2 if config.rounds else 0))
         self.proj = nn.Linear(self.width, config.d_model)
         self.rnn = nn.GRU(config.d_model, config.d_model, num_layers=config.layers,
                           batch_first=True, dropout=config.dropout if config.layers > 1 else 0.0)
@@ -78,17 +82,80 @@ class TeamDetector(nn.Module):
         if self.config.seen:
             obs = feats[..., self.observed]                                      # (B, T, L)
             parts.append(torch.cummax(obs, dim=1).values)                        # (B, T, L)
+        if self.config.counts:   # visits so far: rounds of a mission are counts, not flags
+            ent = feats[..., self.entered]                                       # (B, T, L)
+            parts.append(torch.log1p(torch.cumsum(ent, dim=1)))                  # (B, T, L)
+        if self.config.rounds:
+            parts.append(torch.log1p(torch.cumsum(self._rounds(feats), dim=1)).flatten(-2))
         return torch.cat(parts, dim=-1)                                          # (B, T, width)
 
-    def forward(self, b: StateBatch) -> torch.Tensor:
+    def _rounds(self, feats: torch.Tensor) -> torch.Tensor:
+        """Per step and ordered pair ``(a, b)`` of labels: 1 where the step enters ``b`` and ``a``
+        was entered since ``b``'s previous entry (this step included) ``(B, T, L, L)``."""
+        ent = feats[..., self.entered]                                           # (B, T, L)
+        t = torch.arange(1, ent.shape[1] + 1, dtype=ent.dtype, device=ent.device)
+        last = torch.cummax(ent * t[None, :, None], dim=1).values                # (B, T, L)
+        before = torch.nn.functional.pad(last[:, :-1], (0, 0, 1, 0))             # (B, T, L)
+        return ent[..., None, :] * (last[..., :, None] > before[..., None, :])   # (B, T, L, L)
+
+    def states(self, b: StateBatch) -> tuple[torch.Tensor, torch.Tensor]:
+        """The GRU's top-layer output after every step ``(B, T, d)`` (0 on padding) and its
+        last state ``(B, d)``. Every step's output depends on that step and the earlier ones
+        only (the tokens' running flags and counts are causal)."""
         x = self.drop(nn.functional.gelu(self.proj(self.tokens(b))))            # (B, T, d)
         packed = nn.utils.rnn.pack_padded_sequence(x, b.lengths, batch_first=True,
                                                    enforce_sorted=False)
         out, h = self.rnn(packed)
         out, _ = nn.utils.rnn.pad_packed_sequence(out, batch_first=True,
                                                   total_length=x.shape[1])      # (B, T, d)
+        return out, h[-1]
+
+    def forward(self, b: StateBatch) -> torch.Tensor:
+        out, last = self.states(b)
         peak = out.masked_fill(~b.mask[..., None], float("-inf")).amax(dim=1)   # (B, d)
-        return self.head(self.drop(torch.cat([h[-1], peak], dim=-1))).squeeze(-1)   # (B,)
+        return self.head(self.drop(torch.cat([last, peak], dim=-1))).squeeze(-1)   # (B,)
+
+    def prefix_logits(self, b: StateBatch) -> torch.Tensor:
+        """The logit of every prefix ``(B, T)``: entry ``[i, t]`` is what :meth:`forward`
+        gives run ``i`` cut after step ``t`` (its last state is the output at ``t``, its peak
+        the running max), from one pass over the steps; padding entries are meaningless."""
+        out, _ = self.states(b)                                                  # (B, T, d)
+        peak = torch.cummax(out, dim=1).values                                   # (B, T, d)
+        return self.head(self.drop(torch.cat([out, peak], dim=-1))).squeeze(-1)  # (B, T)
+
+    def step(self, places: torch.Tensor, feats: torch.Tensor, carry: tuple | None = None
+             ) -> tuple[torch.Tensor, tuple]:
+        """One more step of each run of a batch (``nwn watch``): ``places (B, R)`` and ``feats
+        (B, F)`` of the step (:class:`nwnlib.detect.state.StateTracker`), ``carry`` what the
+        previous step returned (None before the first). Returns the prefixes' logits ``(B,)``
+        (as :meth:`prefix_logits`) and the carry: the GRU state, the running max of its outputs,
+        the labels seen, the visits and rounds so far."""
+        if carry is None:
+            b = places.shape[0]
+            n = self.n_labels
+            carry = (None, torch.full((b, self.config.d_model), float("-inf")),
+                     torch.zeros(b, n), torch.zeros(b, n), torch.zeros(b, n),
+                     torch.zeros(b, n, n), 0)
+        h, peak, seen, visits, last, rounds, t = carry
+        parts = [self.place_emb(places).flatten(-2), feats]                     # (B, R*d_p), (B, F)
+        if self.config.seen:
+            seen = torch.maximum(seen, feats[..., self.observed])               # (B, L)
+            parts.append(seen)
+        if self.config.counts:
+            visits = visits + feats[..., self.entered]                          # (B, L)
+            parts.append(torch.log1p(visits))
+        if self.config.rounds:   # as _rounds, one step on: entry times are 1-based steps
+            ent = feats[..., self.entered]                                      # (B, L)
+            now = torch.where(ent > 0, torch.full_like(ent, t + 1), last)       # (B, L)
+            rounds = rounds + ent[..., None, :] * (now[..., :, None] > last[..., None, :])
+            last = now
+            parts.append(torch.log1p(rounds).flatten(-2))                        # (B, L * L)
+        x = self.drop(nn.functional.gelu(self.proj(torch.cat(parts, dim=-1))))  # (B, d)
+        out, h = self.rnn(x[:, None, :], h)                                     # (B, 1, d)
+        out = out[:, 0]                                                         # (B, d)
+        peak = torch.maximum(peak, out)                                         # (B, d)
+        logit = self.head(self.drop(torch.cat([out, peak], dim=-1))).squeeze(-1)   # (B,)
+        return logit, (h, peak, seen, visits, last, rounds, t + 1)
 
     def config_dict(self) -> dict:
         return dataclasses.asdict(self.config)
@@ -149,6 +216,25 @@ def predict(model: TeamDetector, trajectories: Sequence[Trajectory], vocab: Stat
             g = order[k:k + batch_size]
             b = encode_states([trajectories[i] for i in g], vocab)
             out[g] = torch.sigmoid(model(b)).numpy()
+    vocab.warn_unknown()
+    return out
+
+
+def predict_prefixes(model: TeamDetector, trajectories: Sequence[Trajectory],
+                     vocab: StateVocabulary, batch_size: int = 256) -> list[np.ndarray]:
+    """Probability of *spurious* after every step of each trajectory (one array of its steps
+    each, in order): one pass of the GRU per batch, no prefix recomputed; the last entry is
+    :func:`predict`'s score of the whole run."""
+    model.eval()
+    order = sorted(range(len(trajectories)), key=lambda i: (len(trajectories[i]), i))
+    out: list[np.ndarray] = [np.zeros(0)] * len(trajectories)
+    with torch.inference_mode():
+        for k in range(0, len(order), batch_size):
+            g = order[k:k + batch_size]
+            b = encode_states([trajectories[i] for i in g], vocab)
+            p = torch.sigmoid(model.prefix_logits(b)).numpy()                    # (B, T)
+            for row, i in enumerate(g):
+                out[i] = p[row, :len(trajectories[i])].astype(np.float64)
     vocab.warn_unknown()
     return out
 

@@ -2,9 +2,10 @@
 
 ``config`` (``params.yaml`` as typed dataclasses), ``pipeline`` (the stages of Table I, the
 ablations, the published data), ``parallel`` (independent fits side by side), ``mining`` (the
-mission learner's stages), ``beyond`` (experiments past the paper's §V), ``report`` (tables and
-the README's table blocks), ``plots`` (figures), ``reproduce`` (``make reproduce``: ``dvc repro``
-with what runs and how far it is).
+mission learner's stages), ``beyond`` (experiments past the paper's §V), ``watching`` (online
+detection of Table I's test splits), ``report`` (tables and the README's table blocks),
+``plots`` (figures), ``reproduce`` (``make reproduce``: ``dvc repro`` with what runs and how far
+it is).
 
 Layer rule: may import every layer below (``ltl``, ``core``, ``data``, ``lowlevel``,
 ``detect``); only ``nwnlib.cli`` sits above it.

@@ -22,9 +22,9 @@ from ..lowlevel.params import SimulationParams
 from ..ltl.learn import LearnParams
 
 __all__ = ["AblationParams", "BeyondParams", "CasesParams", "ConfigError", "EnvironmentParams",
-           "GeneratorParams", "LearnParams", "LowLevelParams", "MineParams", "ModelConfig", "Params",
-           "ParallelParams", "PublishedParams", "SimulationParams", "SmokeParams", "TeamConfig",
-           "TrainConfig", "from_mapping", "load_params", "scaled"]
+           "GeneratorParams", "LearnParams", "LowLevelParams", "MineParams", "ModelConfig",
+           "OnlineParams", "Params", "ParallelParams", "PublishedParams", "SimulationParams",
+           "SmokeParams", "TeamConfig", "TrainConfig", "from_mapping", "load_params", "scaled"]
 
 T = TypeVar("T")
 
@@ -191,6 +191,25 @@ class ParallelParams:
 
 
 @dataclass(frozen=True)
+class OnlineParams:
+    """``online``: notebook 12, online detection of Table I's test splits (beyond the paper).
+    ``false_alarms`` is the share of the normal validation runs allowed an alarm: it sets the
+    learned detectors' prefix thresholds (:func:`nwnlib.detect.online.prefix_threshold`).
+
+    >>> OnlineParams(false_alarms=1.0)
+    Traceback (most recent call last):
+    ...
+    ValueError: false_alarms must be in [0, 1), got 1.0
+    """
+
+    false_alarms: float = 0.01
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.false_alarms < 1:
+            raise ValueError(f"false_alarms must be in [0, 1), got {self.false_alarms}")
+
+
+@dataclass(frozen=True)
 class SmokeParams:
     """``smoke``: what ``scale: smoke`` shrinks (the same graph at toy scale)."""
 
@@ -224,6 +243,7 @@ class Params:
     beyond: BeyondParams = field(default_factory=BeyondParams)
     mine: MineParams = field(default_factory=MineParams)
     parallel: ParallelParams = field(default_factory=ParallelParams)
+    online: OnlineParams = field(default_factory=OnlineParams)
     smoke: SmokeParams = field(default_factory=SmokeParams)
 
     @property

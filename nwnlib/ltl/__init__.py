@@ -18,7 +18,16 @@ Layer rule: imports ``nwnlib.base`` only, the floor of shared helpers (docs/desi
 """
 
 from .automaton import DFA, Guard, to_dfa
-from .monitor import BatchVerdict, Verdict, encode_traces, monitor, monitor_batch, monitor_codes
+from .monitor import (
+    BatchVerdict,
+    Verdict,
+    condemned_at,
+    condemned_codes,
+    encode_traces,
+    monitor,
+    monitor_batch,
+    monitor_codes,
+)
 from .semantics import holds
 from .syntax import (
     FALSE,
@@ -44,6 +53,6 @@ from .syntax import (
 __all__ = [
     "DFA", "FALSE", "TRUE", "Always", "And", "BatchVerdict", "Const", "Eventually", "Formula",
     "Guard", "Iff", "Implies", "LTLSyntaxError", "Next", "Not", "Or", "Prop", "Release", "Until",
-    "Verdict", "WeakNext", "encode_traces", "holds", "monitor", "monitor_batch", "monitor_codes",
-    "parse", "to_dfa",
+    "Verdict", "WeakNext", "condemned_at", "condemned_codes", "encode_traces", "holds", "monitor",
+    "monitor_batch", "monitor_codes", "parse", "to_dfa",
 ]

@@ -4,6 +4,11 @@ The monitor runs the mission's minimal DFA over an observation trace. ``decided_
 index after which no continuation can change the verdict: the DFA has entered a trap (violated
 for good) or an accepting sink (satisfied for good); ``None`` when only the end of the trace
 decides. The batch form runs many traces at once over the DFA's transition table (numpy).
+
+The online alarm (``nwn watch``, :mod:`nwnlib.detect.online`) needs only the violation side:
+:func:`condemned_at` is the first index after which *no* continuation can satisfy the formula
+(the DFA is in a trap), never earlier; ``None`` when no prefix is condemned (a run that ends
+unsatisfied without a trap is condemned by its end only).
 """
 
 from __future__ import annotations
@@ -17,7 +22,8 @@ import numpy as np
 from .automaton import DFA, to_dfa
 from .syntax import Formula
 
-__all__ = ["BatchVerdict", "Verdict", "encode_traces", "monitor", "monitor_batch", "monitor_codes"]
+__all__ = ["BatchVerdict", "Verdict", "condemned_at", "condemned_codes", "encode_traces", "monitor",
+           "monitor_batch", "monitor_codes"]
 
 
 @dataclass(frozen=True)
@@ -62,6 +68,25 @@ def monitor(dfa_or_formula: DFA | Formula | str, trace: Sequence[Collection[str]
     decided = dfa.decided
     at = next((i for i, s in enumerate(states) if s in decided), None)
     return Verdict(states[-1] in dfa.accepting, at)
+
+
+def condemned_at(dfa_or_formula: DFA | Formula | str, trace: Sequence[Collection[str]]
+                 ) -> int | None:
+    """The first index (0-based) after which no continuation of ``trace`` satisfies the
+    formula: the DFA has entered a trap. ``None`` when it never does.
+
+    >>> condemned_at("G !y6", [{"y4"}, {"y3"}, {"y6"}, {"y3"}])
+    2
+    >>> condemned_at("F y5", [{"y1"}, {"y2"}]) is None   # only the end condemns it
+    True
+    """
+    dfa = _dfa(dfa_or_formula)
+    traps, table, s = dfa.traps, dfa.table, dfa.initial
+    for i, letter in enumerate(trace):
+        s = table[s][dfa.code(letter)]
+        if s in traps:
+            return i
+    return None
 
 
 def encode_traces(dfa: DFA, traces: Sequence[Sequence[Collection[str]]]) -> tuple[np.ndarray,
@@ -134,3 +159,25 @@ def monitor_codes(dfa: DFA, codes: np.ndarray, lengths: np.ndarray) -> BatchVerd
         newly = live & decided[state] & (decided_at < 0)
         decided_at[newly] = t
     return BatchVerdict(accepting[state], decided_at)
+
+
+def condemned_codes(dfa: DFA, codes: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+    """:func:`condemned_at` of many coded traces (:func:`encode_traces`): ``(B,)`` int64, -1
+    where no prefix is condemned.
+
+    >>> d = to_dfa("G !y6")
+    >>> condemned_codes(d, *encode_traces(d, [[{"y6"}], [{"y1"}, {"y6"}], [{"y1"}]])).tolist()
+    [0, 1, -1]
+    """
+    codes, lengths = np.asarray(codes), np.asarray(lengths)
+    table = dfa.array                                         # (S, 2^k)
+    trap = np.zeros(dfa.n_states, dtype=bool)
+    trap[list(dfa.traps)] = True
+    state = np.full(len(lengths), dfa.initial, dtype=np.int32)  # (B,)
+    at = np.full(len(lengths), -1, dtype=np.int64)              # (B,)
+    for t in range(codes.shape[1] if codes.ndim == 2 else 0):
+        live = t < lengths                                     # (B,)
+        state = np.where(live, table[state, codes[:, t]], state)
+        newly = live & trap[state] & (at < 0)
+        at[newly] = t
+    return at
