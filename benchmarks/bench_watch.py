@@ -2,7 +2,7 @@
 latency.
 
 1. The exact monitors end to end from a file: a forbidden_zone log of at least ``--steps`` steps
-   through ``stream.events`` into ``online.Watch(Monitors({"monitor": mission, "mined": G part}))``,
+   through ``stream.events`` into ``watch.Watch(Monitors({"monitor": mission, "mined": G part}))``,
    observations/s (an observation: one step of one run, judged by every monitor given), beside
    the offline route in the same process (``trajlog.read`` + ``mine.observation_traces`` +
    ``ltl.monitor_batch``) and the split of the online time (lines, parse, monitor step, alarms).
@@ -50,6 +50,7 @@ from nwnlib.data.generate import generate
 from nwnlib.data.trajlog import StepParser
 from nwnlib.detect import detectors, online
 from nwnlib.detect.detector_params import TrainConfig
+from nwnlib.detect.watch import Watch
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV = "shopping_mall"
@@ -89,7 +90,7 @@ def gate(ok: bool) -> str:
 
 # -- 1. monitors ---------------------------------------------------------------------------------
 def watch_file(monitors, learned, path: Path, stepwise: bool = True) -> tuple[list[dict], dict]:
-    w = online.Watch(monitors, learned, str(path), stepwise=stepwise)
+    w = Watch(monitors, learned, str(path), stepwise=stepwise)
     out = []
     for e in stream.events(path):
         out.extend(w.feed(e))
@@ -317,7 +318,7 @@ def follow_in_process(path: Path, runs, monitors, learned, interval: float = INT
     path.write_text("", encoding="utf-8")
     written: dict = {}
     done = threading.Event()
-    w = online.Watch(monitors, learned, str(path), stepwise=True)
+    w = Watch(monitors, learned, str(path), stepwise=True)
     th = threading.Thread(target=writer, args=(path, runs, written, done, 0, interval),
                           daemon=True)
     lat: dict[str, list[float]] = {}

@@ -646,6 +646,7 @@ def _cmd_watch(args: argparse.Namespace) -> int:
     from .core.env import load as load_env
     from .data import stream
     from .detect import online
+    from .detect.watch import Watch
 
     if args.idle_exit is not None and (not args.follow or args.idle_exit <= 0):
         raise ValueError("--idle-exit: a positive number of seconds, with --follow")
@@ -670,7 +671,7 @@ def _cmd_watch(args: argparse.Namespace) -> int:
                          "CHECKPOINT")
     monitors = online.Monitors(formulas, env, args.semantics) if formulas else None
     label = "<stdin>" if args.source == "-" else args.source
-    watch = online.Watch(monitors, learned, label, summary=args.summary,
+    watch = Watch(monitors, learned, label, summary=args.summary,
                          stepwise=args.follow or args.source == "-",
                          warn=lambda m: print(f"nwn: warning: {m}", file=sys.stderr, flush=True))
     out = sys.stdout

@@ -8,7 +8,8 @@ a flag comes from), ``oracle`` (the likelihood-ratio reference of the generator'
 step tokens of the team's state and timing, a GRU), ``families`` (the registry of detector
 families: what each plugs into ``train``'s one recipe, ``prepare`` / ``run``), ``detectors``
 (every family behind one interface), ``progress`` (a fit's epochs as lines or a bar),
-``online`` (``nwn watch``: alarms while a run happens, at the earliest step, with a witness) and
+``online`` (``nwn watch``'s detectors: alarms while a run happens, at the earliest step, with a
+witness), ``watch`` (its engine: a stream's events in, alarm lines out) and
 ``delays`` (online detection's ground truth, the earliest detectable step, and its delays).
 
 Layer rule: imports ``nwnlib.ltl``, ``nwnlib.core.env`` and the log side of ``nwnlib.data``
