@@ -640,8 +640,6 @@ def _watch_learned(args: argparse.Namespace, env):
 
 
 def _cmd_watch(args: argparse.Namespace) -> int:
-    import json as _json_mod
-
     from . import ltl
     from .core.env import load as load_env
     from .data import stream
@@ -679,10 +677,10 @@ def _cmd_watch(args: argparse.Namespace) -> int:
                            idle_exit=args.idle_exit, label=label)
     for event in events:
         for line in watch.feed(event):
-            out.write(_json_mod.dumps(line) + "\n")
+            out.write(json.dumps(line) + "\n")
             out.flush()
     for line in watch.close():
-        out.write(_json_mod.dumps(line) + "\n")
+        out.write(json.dumps(line) + "\n")
     out.flush()
     c = watch.counts
     print(f"nwn watch: {c['runs']} runs, {c['steps']} steps, {c['alarms']} alarms"

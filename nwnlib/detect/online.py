@@ -36,6 +36,7 @@ The engine that feeds them a stream's events and prints their alarms is
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
@@ -46,6 +47,7 @@ from typing import Any
 import numpy as np
 
 from .. import ltl
+from ..base.order import natural_key
 from ..core.env import Environment
 from ..data.trajlog import Step, Trajectory, observations
 from .localise import monitor_blame
@@ -99,7 +101,7 @@ class Monitors:
         self.robots = tuple(sorted(self.start))
         self.slot = {r: i for i, r in enumerate(self.robots)}
         self.labels = frozenset(env.label_set)
-        self.props = tuple(sorted({p for d in self.dfas for p in d.props}, key=_natural))
+        self.props = tuple(sorted({p for d in self.dfas for p in d.props}, key=natural_key))
         bit = {p: 1 << i for i, p in enumerate(self.props)}
         self._bit = bit
         # each DFA's letter code of a mask over all the formulas' propositions
@@ -186,7 +188,7 @@ class Monitors:
             if reason == "trap" else ()
         return Alarm(run, len(steps), self.names[j], robots,
                      {"violated": text, "reason": reason,
-                      "trace": [sorted(w & keep, key=_natural) for w in trace]})
+                      "trace": [sorted(w & keep, key=natural_key) for w in trace]})
 
     def _violated(self, j: int, bad: tuple[int, ...]) -> tuple[str, frozenset[str]]:
         """The text and propositions of formula ``j``'s conjuncts ``bad`` (all: the formula)."""
@@ -194,7 +196,7 @@ class Monitors:
         hit = self._violations.get(key)
         if hit is None:
             parts = self._parts[j]
-            f = (ltl.parse(" & ".join(f"({parts[i][0]})" for i in bad)) if bad
+            f = (functools.reduce(ltl.And, (parts[i][0] for i in bad)) if bad
                  else self.formulas[j])
             hit = self._violations[key] = (str(f), frozenset(ltl.to_dfa(f).props))
         return hit
@@ -223,12 +225,6 @@ def mask_bits(mask: int) -> list[int]:
     [1, 3]
     """
     return [j for j in range(mask.bit_length()) if mask >> j & 1]
-
-
-def _natural(y: str):
-    from ..base.order import natural_key
-
-    return natural_key(y)
 
 
 def prefix_threshold(normal_scores: Sequence[np.ndarray], false_alarms: float = 0.01) -> float:
@@ -343,9 +339,11 @@ class Learned:
                      {"score": round(score, 6), "threshold": round(self.threshold, 6),
                       "step": e.step + 1, "robot": f"r{e.robot}"})
 
-    def first_alarms(self, runs: Sequence[Trajectory], first: int = 0) -> list[Alarm | None]:
+    def first_alarms(self, runs: Sequence[Trajectory], indices: Sequence[int] | None = None
+                     ) -> list[Alarm | None]:
         """The alarm of each run of a list (None: none), from :meth:`prefix_scores`; the alarms'
-        prefixes are explained in one batch."""
+        prefixes are explained in one batch. ``indices``: the runs' indices in their source
+        (their positions in ``runs`` when not given)."""
         hits = []
         for i, (run, s) in enumerate(zip(runs, self.prefix_scores(runs), strict=True)):
             k = np.flatnonzero(s >= self.threshold)
@@ -354,5 +352,5 @@ class Learned:
         explained = self.detector.explain([p for _, p, _ in hits]) if hits else []
         out: list[Alarm | None] = [None] * len(runs)
         for (i, prefix, score), e in zip(hits, explained, strict=True):
-            out[i] = self.alarm(first + i, prefix, score, e)
+            out[i] = self.alarm(i if indices is None else indices[i], prefix, score, e)
         return out

@@ -31,7 +31,8 @@ class _Run:
     steps: list[Step]
     state: int
     where: list[int]
-    raised: int
+    raised: int                  # bit j: monitor j has raised its alarm
+    heard: set[int]              # the learned detectors (by position) that have raised theirs
     carries: list[Any]
     alarms: list[Alarm]
     error: str | None = None
@@ -60,7 +61,7 @@ class Watch:
         if r is None:
             m = self.monitors
             r = self.runs[index] = _Run(index, None, [], m.initial if m else 0,
-                                        list(m.where0) if m else [], 0,
+                                        list(m.where0) if m else [], 0, set(),
                                         [d.begin() for d in self.learned] if self.stepwise else [],
                                         [])
         return r
@@ -119,7 +120,7 @@ class Watch:
                 new += [m.alarm(r.index, j, tuple(r.steps), "trap") for j in mask_bits(bits)]
         if self.stepwise:
             for j, d in enumerate(self.learned):
-                if r.raised >> (8 + j) & 1:
+                if j in r.heard:
                     continue
                 try:
                     s = d.feed(r.carries[j], step)
@@ -127,7 +128,7 @@ class Watch:
                     self._unreadable(r, f"{self.parse.path}:{line}: {exc}")
                     return
                 if s >= d.threshold:
-                    r.raised |= 1 << (8 + j)
+                    r.heard.add(j)
                     new.append(d.alarm(r.index, tuple(r.steps), s))
         r.alarms += new
         if self.stepwise:
@@ -143,7 +144,7 @@ class Watch:
         m = self.monitors
         if r.error is None and r.steps and m is not None:
             end = [m.alarm(r.index, j, tuple(r.steps), "end")
-                   for j in mask_bits(m.rejecting[r.state] & ~r.raised & 0xFF)]
+                   for j in mask_bits(m.rejecting[r.state] & ~r.raised)]
             r.alarms += end
             if self.stepwise:
                 yield from self._emit(end)
@@ -159,18 +160,18 @@ class Watch:
         ok = [r for r in runs if r.error is None and r.steps]
         for d in self.learned:
             try:
-                found = d.first_alarms([tuple(r.steps) for r in ok])
+                found = d.first_alarms([tuple(r.steps) for r in ok], [r.index for r in ok])
             except ValueError:   # a robot or place the detector does not know: find the run
                 found = []
                 for r in ok:
                     try:
-                        found += d.first_alarms([tuple(r.steps)])
+                        found += d.first_alarms([tuple(r.steps)], [r.index])
                     except ValueError as exc:
                         self._unreadable(r, f"{self.parse.path}: run {r.index}: {exc}")
                         found.append(None)
             for r, a in zip(ok, found, strict=True):
                 if a is not None and r.error is None:
-                    r.alarms.append(Alarm(r.index, a.step, a.detector, a.robots, a.witness))
+                    r.alarms.append(a)
         order = {n: i for i, n in enumerate(DETECTORS)}
         for r in runs:
             yield from self._emit(sorted(r.alarms, key=lambda a: (a.step, order[a.detector])))

@@ -145,19 +145,9 @@ def monitor_codes(dfa: DFA, codes: np.ndarray, lengths: np.ndarray) -> BatchVerd
         raise ValueError(f"letter codes must lie in 0..{(1 << len(dfa.props)) - 1}")
     if len(lengths) and (lengths.min() < 1 or lengths.max() > codes.shape[1]):
         raise ValueError("every length must be >= 1 and at most the codes' width")
-    traces = lengths
-    table = dfa.array                                         # (S, 2^k)
-    decided = np.zeros(dfa.n_states, dtype=bool)
-    decided[list(dfa.decided)] = True
     accepting = np.zeros(dfa.n_states, dtype=bool)
     accepting[list(dfa.accepting)] = True
-    state = np.full(len(traces), dfa.initial, dtype=np.int32)  # (B,)
-    decided_at = np.full(len(traces), -1, dtype=np.int64)      # (B,)
-    for t in range(codes.shape[1]):
-        live = t < lengths                                     # (B,)
-        state = np.where(live, table[state, codes[:, t]], state)
-        newly = live & decided[state] & (decided_at < 0)
-        decided_at[newly] = t
+    state, decided_at = _walk(dfa, codes, lengths, dfa.decided)
     return BatchVerdict(accepting[state], decided_at)
 
 
@@ -169,15 +159,21 @@ def condemned_codes(dfa: DFA, codes: np.ndarray, lengths: np.ndarray) -> np.ndar
     >>> condemned_codes(d, *encode_traces(d, [[{"y6"}], [{"y1"}, {"y6"}], [{"y1"}]])).tolist()
     [0, 1, -1]
     """
-    codes, lengths = np.asarray(codes), np.asarray(lengths)
+    return _walk(dfa, np.asarray(codes), np.asarray(lengths), dfa.traps)[1]
+
+
+def _walk(dfa: DFA, codes: np.ndarray, lengths: np.ndarray, marked: Collection[int]
+          ) -> tuple[np.ndarray, np.ndarray]:
+    """The DFA over coded traces, all at once: the final states ``(B,)`` and the first index at
+    which each trace is in a ``marked`` state ``(B,)`` (-1: never)."""
     table = dfa.array                                         # (S, 2^k)
-    trap = np.zeros(dfa.n_states, dtype=bool)
-    trap[list(dfa.traps)] = True
+    mark = np.zeros(dfa.n_states, dtype=bool)
+    mark[list(marked)] = True
     state = np.full(len(lengths), dfa.initial, dtype=np.int32)  # (B,)
     at = np.full(len(lengths), -1, dtype=np.int64)              # (B,)
     for t in range(codes.shape[1] if codes.ndim == 2 else 0):
         live = t < lengths                                     # (B,)
         state = np.where(live, table[state, codes[:, t]], state)
-        newly = live & trap[state] & (at < 0)
+        newly = live & mark[state] & (at < 0)
         at[newly] = t
-    return at
+    return state, at
