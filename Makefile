@@ -16,18 +16,30 @@ export DVC_NO_ANALYTICS := 1
 # dvc stages and notebook kernels must find the environment's tools (papermill, python).
 export PATH := $(abspath $(BIN)):$(PATH)
 
-.PHONY: test reproduce setup system-deps lint lock bench lab clean-notebooks readme-tables clean
+.PHONY: test reproduce check setup system-deps lint lock bench lab clean-notebooks readme-tables clean
 
 test: setup lint
 	$(BIN)/pytest $(PYTEST_ARGS)
 
-# dvc repro, with the stages to run, [k/N] stage | elapsed | time left, and every fit's epochs
-# (nwnlib.experiments.reproduce). REPRO_ARGS go to nwn reproduce: --plan (the stages, run nothing),
-# --root DIR, the rest to dvc repro (make reproduce REPRO_ARGS=--force). Interrupted, it puts back
-# the committed files DVC had removed; run again, it resumes at its first unfinished stage.
+# dvc repro, independent stages side by side (as many as the cores allow, each on its parameters'
+# threads: the bytes of a one-at-a-time dvc repro), with the stages to run, [k/N] stage | elapsed |
+# time left, and every fit's epochs (nwnlib.experiments.reproduce). REPRO_ARGS go to nwn reproduce:
+# --plan (the schedule, run nothing), -j N (stages at a time; 1: one dvc repro), --root DIR, the
+# rest to dvc repro (make reproduce REPRO_ARGS=--force). Interrupted, it puts back the committed
+# files DVC had removed; run again, it resumes at the unfinished stages.
 REPRO_ARGS ?=
 reproduce: setup
 	$(BIN)/nwn reproduce $(REPRO_ARGS)
+
+# The claims check for artifact reviewers (nwnlib.experiments.check; docs/results.md, "Claims
+# check"): Table I's monitor, mined-mission and team-detector columns, its low_level paper-model
+# row and the published Dataset3 rows regenerated at params.yaml's scale into build/check (never
+# figures/), one line per claim (committed, regenerated, pass/fail), exit 1 if one fails. CHECK_ARGS
+# go to it: --list (the claims, their stages and minutes; run nothing), --claims NAME[,NAME] (names
+# or kinds, e.g. --claims monitor_f1,mined_f1), --out DIR, --params FILE, --root DIR.
+CHECK_ARGS ?=
+check: setup
+	$(BIN)/python -m nwnlib.experiments.check $(CHECK_ARGS)
 
 setup: system-deps $(VENV)/.installed
 

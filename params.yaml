@@ -125,6 +125,9 @@ parallel:              # nwnlib.experiments.parallel: independent fits side by s
   workers: 2           # fits at a time; keep workers x threads <= cores. The tables are the same
                        # bytes for any value (each fit keeps its seed and threads)
   threads: 1           # threads per fit there (in place of train.threads; it rounds the matmuls)
+  backend: loky        # loky (joblib's processes here) or dask (docs/cluster.md); same bytes
+  scheduler: ""        # dask only: tcp://host:8786 to use that cluster (it decides how many fits
+                       # at a time); "" = a LocalCluster here of `workers` one-thread processes
 online:                # notebook 12: online detection of Table I's test splits (beyond the paper)
   false_alarms: 0.01   # share of normal validation runs allowed an alarm: the learned detectors'
                        # prefix thresholds

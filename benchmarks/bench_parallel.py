@@ -6,8 +6,14 @@ own seed, ``--threads`` threads each, at most ``--epochs`` epochs) run one after
 are hashed to show they are the same bytes. Goal: two workers on 2 cores at least 1.3x the fits
 per hour of one (with one thread per fit; two workers of two threads would oversubscribe).
 
+``--backend dask`` (issue 29) runs the two at a time on a ``dask.distributed.LocalCluster`` of two
+one-thread worker processes (its start and close counted in the wall time), or, with
+``--scheduler ADDR``, on the cluster of that scheduler (the row ``cluster``: as many at a time as
+its workers' threads); the one-worker row runs in this process as before.
+
     python benchmarks/bench_parallel.py [--case forbidden_zone] [--n 1000] [--fits 4]
-                                        [--epochs 5] [--threads 1]
+                                        [--epochs 5] [--threads 1] [--backend loky|dask]
+                                        [--scheduler tcp://host:8786]
 """
 
 from __future__ import annotations
@@ -24,7 +30,7 @@ from _machine import cpu_model, print_totals, table
 
 from nwnlib.data.generate import generate
 from nwnlib.detect.detector_params import TrainConfig
-from nwnlib.experiments.parallel import FitTask, fit_many
+from nwnlib.experiments.parallel import BACKENDS, FitTask, fit_many
 
 
 def digest(results) -> str:
@@ -43,7 +49,13 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--fits", type=int, default=4)
     ap.add_argument("--epochs", type=int, default=5, help="at most (early stopping may end sooner)")
     ap.add_argument("--threads", type=int, default=1, help="torch threads per fit")
+    ap.add_argument("--backend", choices=BACKENDS, default="loky",
+                    help="where the two at a time run: joblib's loky processes or Dask")
+    ap.add_argument("--scheduler", default="", metavar="ADDR",
+                    help="with --backend dask: that scheduler's cluster (default: a LocalCluster)")
     args = ap.parse_args(argv)
+    if args.scheduler and args.backend != "dask":
+        ap.error("--scheduler needs --backend dask")
     t_all, c_all = time.perf_counter(), time.process_time()
     print(f"machine: {cpu_model()}, {os.cpu_count()} cores, python {platform.python_version()}, "
           f"torch {torch.__version__}, load average {os.getloadavg()[0]:.2f} at start")
@@ -57,14 +69,18 @@ def main(argv: list[str] | None = None) -> None:
         t0 = time.perf_counter()
         with warnings.catch_warnings():   # the oversubscribed case is measured on purpose
             warnings.simplefilter("ignore")
-            results = fit_many(tasks, workers)
+            results = fit_many(tasks, workers, backend=args.backend,
+                               scheduler=args.scheduler if workers > 1 else "")
         wall = time.perf_counter() - t0
         per_hour = len(tasks) * 3600 / wall
         base = base or per_hour
-        rows.append([str(workers), f"{wall:.1f}", f"{per_hour:.0f}", f"{per_hour / base:.2f}",
+        name = "cluster" if args.scheduler and workers > 1 else str(workers)
+        rows.append([name, f"{wall:.1f}", f"{per_hour:.0f}", f"{per_hour / base:.2f}",
                      str(sum(len(r.history) for r in results)), digest(results)])
+    where = (f"Dask scheduler {args.scheduler}" if args.scheduler else
+             "Dask LocalCluster" if args.backend == "dask" else "loky")
     print(f"\n## {args.fits} fits of the paper detector, {args.case}, n={args.n}, "
-          f"<= {args.epochs} epochs, {args.threads} thread(s) per fit\n")
+          f"<= {args.epochs} epochs, {args.threads} thread(s) per fit, workers on {where}\n")
     table(["workers", "wall s", "fits per hour", "ratio to 1 worker (goal >= 1.3)", "epochs",
            "models sha256"], rows)
     print()

@@ -45,7 +45,8 @@ MODULES: dict[str, str] = {
     "config": "experiments", "pipeline": "experiments", "beyond": "experiments",
     "report": "experiments", "plots": "experiments", "mining": "experiments",
     "parallel": "experiments", "reproduce": "experiments", "runtime": "experiments",
-    "notebook": "experiments", "watching": "experiments",
+    "notebook": "experiments", "watching": "experiments", "jobs": "experiments",
+    "restore": "experiments", "check": "experiments", "stages": "experiments",
 }
 
 __all__ = ["MODULES", "__version__", *MODULES]

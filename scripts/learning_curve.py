@@ -10,13 +10,21 @@ line per size on stdout, and all of them in ``--out`` (written atomically).
 
     python scripts/learning_curve.py --case sequentiality [--n 8000] [--sizes 1600,3200,6400]
         [--family paper|team] [--layers 2,4] [--tables build/lowlevel] [--data DIR]
-        [--scale full|smoke] [--out FILE]
+        [--scale full|smoke] [--backend loky|dask] [--scheduler ADDR] [--out FILE]
 
 ``--family team`` trains the team detector (``params.yaml``'s ``team``) instead of the paper's.
 ``--layers`` trains every size with each number of layers L (default: ``params.yaml``'s), so
 depth and data can be told apart.
 
 ``--data DIR`` keeps the generated dataset there (and reuses it when it exists).
+
+The fits are independent: they go through ``nwnlib.experiments.parallel.fit_many`` with
+``params.yaml``'s ``parallel`` settings, ``parallel.workers`` at a time (fewer where
+``workers x train.threads`` would exceed this machine's cores), on ``--backend`` (default:
+``parallel.backend``; docs/cluster.md) and ``--scheduler`` (a Dask scheduler's address; it
+implies ``--backend dask``). Each fit keeps ``train``'s seed and threads, so the rows are the
+same for any workers and backend (but for ``seconds``: the fit's own wall time and its test's);
+they are printed once every fit is done.
 """
 
 from __future__ import annotations
@@ -24,6 +32,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
 import random
 import sys
 import tempfile
@@ -32,6 +41,7 @@ from pathlib import Path
 
 from nwnlib import pipeline, train, trajlog
 from nwnlib.detect import detectors
+from nwnlib.experiments.parallel import FitTask, fit_many
 
 
 def subsets(train_idx, y, sizes, seed: int) -> list[tuple[int, ...]]:
@@ -64,6 +74,10 @@ def main(argv=None) -> int:
     ap.add_argument("--scale", default="full", choices=["full", "smoke"])
     ap.add_argument("--tables", help="low-level duration tables (the lowlevel stage's build/lowlevel)")
     ap.add_argument("--data", help="where the generated dataset is kept (reused when present)")
+    ap.add_argument("--backend", choices=["loky", "dask"],
+                    help="where the fits run (default: params.yaml's parallel.backend)")
+    ap.add_argument("--scheduler", metavar="ADDR",
+                    help="a Dask scheduler, tcp://host:8786 (default: parallel.scheduler)")
     ap.add_argument("--out", help="JSON file of all sizes")
     a = ap.parse_args(argv)
     try:
@@ -79,6 +93,13 @@ def main(argv=None) -> int:
     if min(layers) < 1:
         raise ValueError(f"--layers: expected numbers >= 1, got {a.layers!r}")
     p = dataclasses.replace(p, cases=dataclasses.replace(p.cases, n=a.n))
+    scheduler = p.parallel.scheduler if a.scheduler is None else a.scheduler
+    try:
+        par = dataclasses.replace(p.parallel, scheduler=scheduler, backend=a.backend or (
+            "dask" if a.scheduler else p.parallel.backend))
+    except ValueError as exc:
+        raise ValueError(f"--backend/--scheduler: {exc}") from None
+    workers = max(1, min(par.workers, (os.cpu_count() or 1) // p.train.threads))
     data_dir = Path(a.data) if a.data else Path(tempfile.mkdtemp(prefix="nwn-curve-"))
     if not (data_dir / "labels.csv").exists():
         if a.tables:
@@ -95,10 +116,12 @@ def main(argv=None) -> int:
     rows = []
     runs = [(size, sub, L) for size, sub in zip(sizes, subsets(s.train, y, sizes, p.seed), strict=True)
             for L in layers]
-    for size, sub, L in runs:
+    tasks = [FitTask(t, y, dataclasses.replace(base, layers=L), p.train,
+                     f"{a.case} n_train={size} L={L}", train.Split(sub, s.val, s.test))
+             for size, sub, L in runs]
+    fitted = fit_many(tasks, workers, False, par.backend, par.scheduler)
+    for (size, _, L), r in zip(runs, fitted, strict=True):
         t0 = time.perf_counter()
-        model = dataclasses.replace(base, layers=L)
-        r = detectors.fit(t, y, model, p.train, data_split=train.Split(sub, s.val, s.test))
         p_test = detectors.trained(r).predict([t[i] for i in s.test])
         m = train.metrics([y[i] for i in s.test], p_test, r.threshold)
         best = r.history[r.best_epoch - 1]
@@ -107,7 +130,7 @@ def main(argv=None) -> int:
                      "test_n": len(s.test), "best_epoch": r.best_epoch, "epochs": len(r.history),
                      "val_loss": round(best["val_loss"], 4),
                      "test": pipeline.rounded(m),
-                     "seconds": round(time.perf_counter() - t0, 1)})
+                     "seconds": round(r.seconds + time.perf_counter() - t0, 1)})
         print(json.dumps(rows[-1]), flush=True)
     if a.out:
         trajlog.write_text_atomic(a.out, json.dumps(rows, indent=1) + "\n")

@@ -409,6 +409,12 @@ def _check_parallel(out: str, tmp: Path) -> None:
     assert rows[0][-1] == rows[1][-1] and re.fullmatch(r"[0-9a-f]{16}", rows[0][-1])
 
 
+def _check_parallel_dask(out: str, tmp: Path) -> None:
+    """``--backend dask`` (``--scheduler ""``: a LocalCluster of two): the rows of the loky run."""
+    _check_parallel(out, tmp)
+    assert "thread(s) per fit, workers on Dask LocalCluster" in out
+
+
 def _check_patience(out: str, tmp: Path) -> None:
     """A row per committed fit (paper and team per case, the ablations with a history), the
     columns of patience 1 and 2; a fit whose curve does not give its committed epochs is an
@@ -535,6 +541,14 @@ def _check_ltlf(out: str, tmp: Path) -> None:
     assert len([line for line in out.splitlines() if "traces" in line and "_n20_" in line]) == 6
 
 
+def _check_reproduce(out: str, tmp: Path) -> None:
+    rows = re.findall(r"^\| (\d+) \| ([\d.]+) \| ([\d.]+) \| (\d+) stages run \|$", out, re.M)
+    assert [r[0] for r in rows] == ["1", "2"] and rows[0][2] == "1.00", out
+    assert all(r[3] == "6" for r in rows)
+    assert "j2 against j1: 6 outputs, 6 the same bytes, 0 differing in timings only, 0 otherwise" in out
+    assert sorted(p.name for p in (tmp / "copies").iterdir()) == ["j1", "j2"]   # --keep kept them
+
+
 def _check_watch(out: str, tmp: Path) -> None:
     """``bench_watch.py`` at toy size: the online and offline routes flag the same runs (and the
     monitor step without Watch too), batch and stepwise team alarms agree, every throughput
@@ -595,6 +609,9 @@ TOYS = [
                        "--only", "forbidden_zone,subset", "--json", "{tmp}/mine.json"), (), _check_mine),
     Toy("bench_parallel", ("--case", "simultaneity", "--n", "40", "--fits", "2", "--epochs", "1",
                            "--threads", "1"), (), _check_parallel),
+    Toy("bench_parallel", ("--case", "simultaneity", "--n", "40", "--fits", "2", "--epochs", "1",
+                           "--threads", "1", "--backend", "dask", "--scheduler", ""), (),
+        _check_parallel_dask),
     Toy("bench_patience", ("--figures", "{root}/figures", "--max-patience", "2"), (), _check_patience),
     Toy("bench_pipeline", ("--threads", "1", "--peak-repeat", "1", "--params", "{tmp}/params.yaml",
                            "--metrics", "{root}/figures/metrics", "--stage-seconds",
@@ -604,6 +621,8 @@ TOYS = [
         _check_replay),
     Toy("ltlf_families", ("{tmp}/out", "--only", "Subword,Hamming", "--max-traces", "20", "--gzip",
                           "--force"), (), _check_ltlf, _setup_ltlf),
+    Toy("bench_reproduce", ("--toy", "--jobs", "1,2", "--scale", "smoke", "--keep", "{tmp}/copies"),
+        (), _check_reproduce),
     Toy("bench_watch", ("--n", "20", "--steps", "3000", "--team-steps", "300", "--repeat", "1",
                         "--latency-runs", "4", "--team-interval", "5", "--epochs", "1", "--threads",
                         "2", "--seed", "0"),

@@ -495,20 +495,22 @@ def test_cross_environment_fits_run_on_parallel_threads(tmp_path, monkeypatch):
     params = dataclasses.replace(params, cases=dataclasses.replace(params.cases,
                                                                    names=["forbidden_zone"]),
                                  model=TINY, train=dataclasses.replace(params.train, threads=2),
-                                 parallel=ParallelParams(workers=2, threads=1))
+                                 parallel=ParallelParams(workers=2, threads=1, backend="dask",
+                                                         scheduler="tcp://127.0.0.1:1"))
     d = generate("forbidden_zone", 40, seed=3)
     tr.save_checkpoint(tmp_path / "forbidden_zone.pt",
                        tr.fit(d.trajectories, [int(r["label"]) for r in d.labels], TINY,
                               tr.TrainConfig(epochs=1, threads=1)))
     seen = []
 
-    def capture(tasks, workers, progress):
-        seen.append(([t.train for t in tasks], workers))
+    def capture(tasks, workers, progress, backend, scheduler):   # the backend passed on
+        seen.append(([t.train for t in tasks], workers, backend, scheduler))
         raise KeyboardInterrupt
 
     monkeypatch.setattr(beyond_module, "fit_many", capture)
     with pytest.raises(KeyboardInterrupt):
         cross_environment(params, tmp_path, progress=False)
-    (trains, workers), = seen
+    (trains, workers, backend, scheduler), = seen
+    assert (backend, scheduler) == ("dask", "tcp://127.0.0.1:1")
     assert workers == 2 and [t.threads for t in trains] == [1]
     assert dataclasses.replace(trains[0], threads=2) == params.train

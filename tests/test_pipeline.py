@@ -115,7 +115,7 @@ def _reproduce(copy: Path, interrupt_at: str | None = None) -> tuple[int, str]:
     lines = []
     for line in proc.stdout:
         lines.append(line)
-        if interrupt_at and line.startswith(f"Running stage '{interrupt_at}'"):
+        if interrupt_at and f"Running stage '{interrupt_at}'" in line:   # after "stage | "
             time.sleep(2)
             os.killpg(proc.pid, signal.SIGINT)
             interrupt_at = None
@@ -135,7 +135,7 @@ def smoke_run(tmp_path_factory) -> tuple[Path, str, str]:
     (copy / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
     (copy / LOADED).mkdir(parents=True)
     rc, first = _reproduce(copy, INTERRUPTED)
-    assert rc != 0 and "[10/" in first, first[-4000:]
+    assert rc != 0 and f"] {INTERRUPTED} | " in first, first[-4000:]
     rc, resumed = _reproduce(copy)
     assert rc == 0, resumed[-8000:]
     return copy, first, resumed
@@ -147,18 +147,24 @@ def smoke_repo(smoke_run) -> Path:
 
 
 def test_an_interrupted_reproduce_resumes_at_the_stage_it_stopped_in(smoke_run):
+    """``nwn reproduce`` runs the stages side by side (as many as the cores allow): the Ctrl-C
+    stops every running stage; each stage DVC had recorded before it runs once, and not again."""
     copy, first, resumed = smoke_run
-    finished = ["model", "lowlevel", *(f"generate@{c}" for c in CASES)]
-    assert "Run it again to resume" in first and f"from {INTERRUPTED}" in first, first[-2000:]
+    finished = [m[1] for m in re.finditer(r"^(\S+) \| Updating lock file", first, re.M)]
+    assert {"model", "lowlevel", "generate@forbidden_zone"} <= set(finished), first[-2000:]
+    stopped = first.rstrip().splitlines()[-1]
+    assert "(Ctrl-C)" in stopped and "Run it again to resume" in stopped, first[-2000:]
+    assert INTERRUPTED in stopped.split("did not finish: ")[1].split(".")[0], stopped
     for stage in finished:   # done before the Ctrl-C: each ran once, and not again
         assert f"Running stage '{stage}':" in first and f"Running stage '{stage}':" not in resumed
+    assert f"Running stage '{INTERRUPTED}':" in resumed
     plan = [line for line in resumed.splitlines() if re.match(r"\[\d+/\d+\] ", line)]
-    assert plan[0].startswith("[1/") and f"] {INTERRUPTED} |" in plan[0], plan[:2]
     n = int(plan[0].split("/")[1].split("]")[0])
-    assert len(plan) == n and resumed.rstrip().endswith(f"{n} stages run"), resumed[-500:]
+    assert len(plan) == n and f": {n} stages run" in resumed.rstrip().splitlines()[-1], resumed[-500:]
     times = json.loads((copy / "build" / "stage_seconds.json").read_text())["smoke"]
     assert set(finished) <= set(times) and all(v > 0 for v in times.values())
-    assert "stages to run, expected about" in first.splitlines()[0]
+    head = first.splitlines()[0]
+    assert "stages to run, " in head and " at a time on " in head and "expected about" in head
 
 
 def test_reproduce_shows_every_fits_epochs(smoke_run):

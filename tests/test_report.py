@@ -303,17 +303,19 @@ def test_published_fits_run_on_parallel_threads(monkeypatch):
 
     files, p = _dataset2()
     p = dataclasses.replace(p, train=dataclasses.replace(p.train, threads=2),
-                            parallel=ParallelParams(workers=3, threads=1))
+                            parallel=ParallelParams(workers=3, threads=1, backend="dask",
+                                                     scheduler="tcp://127.0.0.1:1"))
     seen = []
 
-    def capture(tasks, workers, progress):
-        seen.append(([t.train for t in tasks], workers))
+    def capture(tasks, workers, progress, backend, scheduler):   # the backend passed on
+        seen.append(([t.train for t in tasks], workers, backend, scheduler))
         raise KeyboardInterrupt   # the tasks are all this test needs
 
     monkeypatch.setattr(pipeline, "fit_many", capture)
     with pytest.raises(KeyboardInterrupt):
         pipeline.published(p, files=files)
-    (trains, workers), = seen
+    (trains, workers, backend, scheduler), = seen
+    assert (backend, scheduler) == ("dask", "tcp://127.0.0.1:1")
     assert workers == 3 and trains and {t.threads for t in trains} == {1}
     assert {dataclasses.replace(t, threads=2) for t in trains} == {p.train}
     with pytest.raises(ValueError, match="workers must be at least 1, got 0"):

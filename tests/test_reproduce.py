@@ -19,7 +19,7 @@ import torch
 from nwnlib.data.generate import generate
 from nwnlib.detect import progress, train
 from nwnlib.detect.detector_params import ModelConfig, TrainConfig
-from nwnlib.experiments import reproduce
+from nwnlib.experiments import jobs, reproduce
 
 BIN = Path(sys.executable).parent
 
@@ -102,6 +102,13 @@ def test_estimates_come_from_the_metrics_a_stage_wrote(tmp_path):
                                      {"u": 7.5}, tmp_path)
     assert est == {"s": 100.0 + 5 + reproduce.STAGE_OVERHEAD, "t": reproduce.STAGE_OVERHEAD,
                    "u": 7.5}
+    # fits two at a time (published's runtime record): half their summed seconds
+    (tmp_path / "p.json").write_text(json.dumps({"rows": [{"train_seconds": 60}] * 4, "runtime": {
+        "side_by_side": {"workers": 2, "threads": 1}}}))
+    (tmp_path / "b.json").write_text(json.dumps({"train_seconds": 60, "runtime": {
+        "threads": 2, "side_by_side": {"workers": 2, "threads": 1}}}))   # one fit of its own too
+    est = reproduce.expected_seconds(["p", "b"], {"p": ["p.json"], "b": ["b.json"]}, {}, tmp_path)
+    assert est == {"p": 120 + reproduce.STAGE_OVERHEAD, "b": 60 + reproduce.STAGE_OVERHEAD}
 
 
 def test_the_time_left_follows_the_pace_of_the_finished_stages():
@@ -173,7 +180,8 @@ def fake_dvc(tmp_path, monkeypatch) -> Path:
     script.write_text(f"#!{sys.executable}\nimport json, sys\n"
                       f"open({str(log)!r}, 'w').write(json.dumps(sys.argv[1:]))\n")
     script.chmod(0o755)
-    monkeypatch.setattr(reproduce, "_dvc", lambda: str(script))
+    monkeypatch.setattr(reproduce, "dvc_executable", lambda: str(script))   # one at a time
+    monkeypatch.setattr(jobs, "dvc_executable", lambda: str(script))        # side by side
     return log
 
 
@@ -188,14 +196,33 @@ def fake_dvc(tmp_path, monkeypatch) -> Path:
 ])
 def test_reproduce_takes_its_options_anywhere_and_hands_dvc_the_rest(chain, fake_dvc, monkeypatch,
                                                                        argv, to_dvc):
+    """One at a time (``-j 1``, anywhere): one ``dvc repro`` with the rest of the arguments."""
     monkeypatch.chdir(chain)
     out = io.StringIO()
     monkeypatch.setattr(sys, "stdout", out)
-    assert reproduce.cli([a.replace("ROOT", str(chain))
-                          for a in argv]) == 0
+    argv = [a.replace("ROOT", str(chain)) for a in argv]
+    assert reproduce.cli(["-j", "1", *argv]) == 0
     assert json.loads(fake_dvc.read_text()) == ["repro", *to_dvc]
     first = out.getvalue().splitlines()[0]
     assert first.startswith("4 stages to run" if not to_dvc else "dvc repro with options"), first
+
+
+@pytest.mark.parametrize("argv", [["--root", "ROOT"], ["--force", "--root", "ROOT", "-j", "2"]])
+def test_reproduce_runs_each_stage_as_its_own_dvc_repro_by_default(chain, fake_dvc, monkeypatch,
+                                                                   argv):
+    """Side by side (the default on 2 cores, or ``-j 2``): each stage its own
+    ``dvc --wait-for-lock repro --single-item [--force] STAGE``."""
+    monkeypatch.setattr(reproduce, "cores", lambda: 2)
+    out = io.StringIO()
+    monkeypatch.setattr(sys, "stdout", out)
+    order = reproduce.plan(chain)
+    assert reproduce.cli([a.replace("ROOT", str(chain)) for a in argv]) == 0
+    last = json.loads(fake_dvc.read_text())
+    force = ["--force"] if "--force" in argv else []
+    assert last[:-1] == ["--wait-for-lock", "repro", "--single-item", *force] and last[-1] in order
+    text = out.getvalue()
+    assert text.startswith("4 stages to run, 2 at a time on 2 cores"), text
+    assert all(f"] {s} | " in text for s in order), text
 
 
 def test_reproduce_plan_lists_the_stages_and_runs_nothing(chain, fake_dvc, monkeypatch, capsys):
@@ -205,13 +232,15 @@ def test_reproduce_plan_lists_the_stages_and_runs_nothing(chain, fake_dvc, monke
 
     order = reproduce.plan(chain)
     monkeypatch.setattr(reproduce, "subprocess", NoSubprocess())
-    assert reproduce.cli(["--plan", "--root", str(chain)]) == 0
+    assert reproduce.cli(["--plan", "--root", str(chain), "-j", "1"]) == 0
     out = capsys.readouterr().out
     assert out.startswith("4 stages to run, expected about") and out.count("\n") == 1, out
     assert out.index(f"({order[0]} ") < out.index(f", {order[1]} ") < out.index(f", {order[2]} ")
     assert not fake_dvc.exists() and not list(chain.glob("*.out"))
     with pytest.raises(ValueError, match="--plan"):   # a plain dvc repro's plan, not --force's
-        reproduce.cli([f"--root={chain}", "--force", "--plan"])
+        reproduce.cli([f"--root={chain}", "--force", "--plan", "-j", "1"])
+    assert reproduce.cli([f"--root={chain}", "--force", "--plan", "-j", "2"]) == 0   # side by side
+    assert capsys.readouterr().out.startswith("4 stages to run, 2 at a time on ")
     with pytest.raises(FileNotFoundError, match="dvc.yaml: no pipeline there"):
         reproduce.cli(["--plan", f"--root={chain / 'fake'}"])
     with pytest.raises(SystemExit) as help_:

@@ -138,7 +138,8 @@ def cross_environment(params: Params, models_dir: str | Path,
         mall[case] = {"mall_model": rounded(train.metrics([y[i] for i in s.test], p, threshold)),
                       "mall_model_warnings": [str(w.message) for w in caught]}
         tasks.append(FitTask(d.trajectories, y, params.model, fit_train, f"{env_name} {case}", s))
-    fitted = fit_many(tasks, params.parallel.workers, progress)
+    fitted = fit_many(tasks, params.parallel.workers, progress,
+                      backend=params.parallel.backend, scheduler=params.parallel.scheduler)
     rows = {}
     for (case, row), task, there in zip(mall.items(), tasks, fitted, strict=True):
         rows[case] = {**row, "trained_here": rounded(train.evaluate(there, task.trajectories,

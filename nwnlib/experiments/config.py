@@ -21,12 +21,16 @@ from ..detect.detector_params import ModelConfig, TeamConfig, TrainConfig
 from ..lowlevel.params import SimulationParams
 from ..ltl.learn import LearnParams
 
-__all__ = ["AblationParams", "BeyondParams", "CasesParams", "ConfigError", "EnvironmentParams",
+__all__ = ["BACKENDS", "AblationParams", "BeyondParams", "CasesParams", "ConfigError", "EnvironmentParams",
            "GeneratorParams", "LearnParams", "LowLevelParams", "MineParams", "ModelConfig",
            "OnlineParams", "Params", "ParallelParams", "PublishedParams", "SimulationParams",
            "SmokeParams", "TeamConfig", "TrainConfig", "from_mapping", "load_params", "scaled"]
 
 T = TypeVar("T")
+
+#: where ``parallel.fit_many`` runs the fits: joblib's loky processes, or a Dask cluster (here,
+#: not in the runner's module: reading the parameters does not load the runner)
+BACKENDS = ("loky", "dask")
 
 
 #: a bad configuration value: ``str(err)`` is ``"<file>: <key path>: <what was expected>"`` (the
@@ -172,18 +176,39 @@ class ParallelParams:
     The results do not depend on ``workers`` (no stage lists it as a parameter); ``threads``
     rounds the matmuls, so those stages list it. Keep ``workers x threads <= cores``.
 
+    ``backend`` runs them in joblib's ``loky`` processes or on a Dask cluster (``dask``, issue
+    29): a ``LocalCluster`` of ``workers`` one-thread processes here, or the cluster whose
+    scheduler is at ``scheduler`` (``tcp://host:8786``; docs/cluster.md), which then decides how
+    many run at a time. Neither changes a byte of the results (no stage lists them either).
+
     >>> ParallelParams(workers=2, threads=1).side_by_side(TrainConfig(threads=2)).threads
     1
+    >>> ParallelParams(backend="ray")
+    Traceback (most recent call last):
+    ...
+    ValueError: parallel.backend must be one of loky, dask, got 'ray'
+    >>> ParallelParams(scheduler="tcp://10.0.0.5:8786")
+    Traceback (most recent call last):
+    ...
+    ValueError: parallel.scheduler 'tcp://10.0.0.5:8786' needs parallel.backend: dask, got 'loky'
     """
 
     workers: int = 1
     threads: int = 1
+    backend: Literal["loky", "dask"] = "loky"
+    scheduler: str = ""
 
     def __post_init__(self) -> None:
         if self.workers < 1:
             raise ValueError(f"workers must be at least 1, got {self.workers}")
         if self.threads < 1:
             raise ValueError(f"threads must be at least 1, got {self.threads}")
+        if self.backend not in BACKENDS:
+            raise ValueError(f"parallel.backend must be one of {', '.join(BACKENDS)}, "
+                             f"got {self.backend!r}")
+        if self.scheduler and self.backend != "dask":
+            raise ValueError(f"parallel.scheduler {self.scheduler!r} needs parallel.backend: "
+                             f"dask, got {self.backend!r}")
 
     def side_by_side(self, train: TrainConfig) -> TrainConfig:
         """``train`` as each fit run side by side uses it: ``threads`` threads."""

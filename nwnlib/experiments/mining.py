@@ -19,7 +19,7 @@ import random
 import statistics
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -35,9 +35,9 @@ from ..ltl.compare import equivalent
 from ..ltl.learn import confusion, learn
 from .config import Params
 
-__all__ = ["EFFICIENCY_COLUMNS", "MINED_COLUMNS", "PUBLISHED_COLUMNS", "efficiency_rows",
-           "efficiency_table", "efficiency_wide", "fresh_traces", "mine_case", "mine_published",
-           "mined_rows", "recovered"]
+__all__ = ["EFFICIENCY_COLUMNS", "MINED_COLUMNS", "PUBLISHED_COLUMNS", "CaseLearning",
+           "efficiency_rows", "efficiency_table", "efficiency_wide", "fresh_traces", "learn_case",
+           "mine_case", "mine_published", "mined_rows", "recovered"]
 
 MINED_COLUMNS = ("case", "formula", "size", "choice", "f1", "n", "same_language", "disagreements",
                  "fresh_runs", "seconds", "noise_recovered", "smallest", "specific")
@@ -86,25 +86,51 @@ def _balanced(idx: Sequence[int], y: Sequence[int], k: int, rng: random.Random) 
     return sorted(by[0][: k // 2] + by[1][: k - k // 2])
 
 
+@dataclass(frozen=True)
+class CaseLearning:
+    """The learner on one case's dataset: its runs' observation traces and labels, Table I's
+    split, the learned result (on the training split, chosen on the validation split), the
+    search's seconds and the formula's confusion on the test split."""
+
+    traces: list
+    y: np.ndarray
+    split: Any
+    result: Any
+    seconds: float
+    test: Any
+
+
+def learn_case(params: Params, data: trajlog.Dataset, data_dir: str | Path) -> CaseLearning:
+    """The mission learned from one case's dataset (read from ``data_dir``), as Table I's
+    ``mined_f1`` has it: :func:`mine_case`'s first step, and the claims check's."""
+    traces = observation_traces(data.trajectories, load_env(data.meta["environment"]),
+                                data.meta["semantics"], data.meta["team_start"], str(data_dir))
+    y = np.asarray(data.y, dtype=np.int64)
+    s = _split(params, data)
+
+    def sub(idx):
+        return [traces[i] for i in idx], y[list(idx)]
+
+    t0 = time.perf_counter()
+    r = learn(*sub(s.train), params.mine.learner, validation=sub(s.val))
+    seconds = time.perf_counter() - t0
+    return CaseLearning(traces, y, s, r, seconds, confusion(r.formula, *sub(s.test)))
+
+
 def mine_case(params: Params, data_dir: str | Path) -> dict[str, Any]:
     """The learner on one mission case's dataset (see the module docstring)."""
     data = trajlog.read_dataset(data_dir)
     case = _case(data)
     env, sem = data.meta["environment"], data.meta["semantics"]
-    traces = observation_traces(data.trajectories, load_env(env), sem, data.meta["team_start"],
-                                str(data_dir))
-    y = np.asarray(data.y, dtype=np.int64)
-    s = _split(params, data)
+    learned = learn_case(params, data, data_dir)
+    traces, y, s, r, seconds, test = (learned.traces, learned.y, learned.split, learned.result,
+                                      learned.seconds, learned.test)
     tr, va, te = list(s.train), list(s.val), list(s.test)
     lp = params.mine.learner
 
     def sub(idx):
         return [traces[i] for i in idx], y[idx]
 
-    t0 = time.perf_counter()
-    r = learn(*sub(tr), lp, validation=sub(va))
-    seconds = time.perf_counter() - t0
-    test = confusion(r.formula, *sub(te))
     fresh, fresh_ok = fresh_traces(params, case, params.mine.fresh_runs, params.mine.fresh_seed,
                                    env, sem)
     kinds = {}

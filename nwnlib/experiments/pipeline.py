@@ -409,7 +409,8 @@ def published(params: Params, root: str | Path = ".", progress: bool = True,
     results = dict(zip(fitted, fit_many(
         [FitTask(files[f"Dataset{plan[i][0]}_noisy"][0], plan[i][2], config, fit_train,
                  f"{family} Dataset{plan[i][0]} {plan[i][1]} ({n + 1}/{len(fitted)})")
-         for n, i in enumerate(fitted)], params.parallel.workers, progress), strict=True))
+         for n, i in enumerate(fitted)], params.parallel.workers, progress,
+        backend=params.parallel.backend, scheduler=params.parallel.scheduler), strict=True))
     rows = []
     for i, (k, labels, y, y_test, same) in enumerate(plan):
         if same is not None:  # the replay agrees with the README: the fit would be the same

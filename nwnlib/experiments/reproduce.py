@@ -1,27 +1,29 @@
-"""``make reproduce``: ``dvc repro`` that says what runs and how far it is (docs/design.md §9, issue 20).
+"""``make reproduce``: ``dvc repro`` that says what runs and how far it is (docs/design.md §9,
+issues 20 and 29).
 
-``nwn reproduce [--root DIR] [--plan] [DVC_ARGS ...]`` (:func:`cli`): ``--root`` and ``--plan``
-anywhere among the arguments, every other one (``--force``, ``--dry``, a stage, ``-s``) passed
-on to ``dvc repro``; a ``--`` is dropped, and what follows it goes to DVC as it is.
+``nwn reproduce [--root DIR] [--plan] [-j N] [DVC_ARGS ...]`` (:func:`cli`): ``--root``,
+``--plan`` and ``-j`` anywhere among the arguments, every other one (``--force``, ``--dry``, a
+stage, ``-s``) passed on to ``dvc repro``; a ``--`` is dropped, and what follows it goes to DVC
+as it is. With no DVC arguments but ``--force``, the plan's stages run side by side
+(:mod:`nwnlib.experiments.jobs`, ``-j`` of them at most, as many as the cores allow by default);
+``-j 1`` or DVC's options: one ``dvc repro``, here (:func:`run`). ``nwn reproduce --check ...`` is
+the claims check (:mod:`nwnlib.experiments.check`).
 
 Before the first stage it lists the stages DVC will run (:func:`plan`: a stage whose
 dependencies, parameters and outputs match ``dvc.lock`` is skipped, so an interrupted run
-resumes at its first unfinished stage) with their expected seconds; ``--plan`` prints just that.
-While DVC runs, its output and the notebooks' (papermill ``--log-output``: cells, and every
-fit's epochs from :mod:`nwnlib.detect.progress`) pass through, and each stage starts with a line
-``[k/N] stage | elapsed | about T left`` (ipykernel's warning that a kernel runs over a local TCP
+resumes at its first unfinished stage) with their expected seconds
+(:func:`~nwnlib.experiments.stages.expected_seconds`); ``--plan`` prints just that. While DVC
+runs, its output and the notebooks' (papermill ``--log-output``: cells, and every fit's epochs
+from :mod:`nwnlib.detect.progress`) pass through, and each stage starts with a line ``[k/N]
+stage | elapsed | about T left`` (ipykernel's warning that a kernel runs over a local TCP
 socket, printed once per notebook, is left out).
 
 DVC removes a stage's outputs before it runs it, so a run stopped in a stage (Ctrl-C, a failing
 stage) would leave committed figures, tables and metrics missing; :func:`run` then puts back,
-from git, the tracked files that went missing during the run (never over a file that exists),
-says how many, and which stages are left.
-
-The expected seconds of a stage are what it took on this machine the last time it finished at
-the same ``scale`` (``build/stage_seconds.json``, written as stages end), else an estimate from
-the committed metrics it writes (the fit and search seconds recorded in ``figures/metrics``, on
-the machine that last ran it, plus :data:`STAGE_OVERHEAD`). The time left is the remaining stages' expected
-seconds, rescaled by how the stages done so far compared with theirs.
+from git, the tracked files that went missing during the run (never over a file that exists;
+:mod:`nwnlib.experiments.restore`), says how many, and which stages are left. The time left is
+the remaining stages' expected seconds, rescaled by how the stages done so far compared with
+theirs.
 """
 
 from __future__ import annotations
@@ -34,108 +36,35 @@ import re
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, TextIO
-
-import yaml
+from typing import TextIO
 
 from ..base.files import write_text_atomic
 from ..detect.progress import duration
+from . import jobs as side_by_side
+from .restore import before_run, restore
+from .stages import (
+    KERNEL_NOISE,
+    PACE_PRIOR,
+    RUNNING,
+    STAGE_OVERHEAD,
+    TIMES_FILE,
+    Survey,
+    cores,
+    dvc_executable,
+    expected_seconds,
+    plan,
+    read_times,
+    recorded_seconds,
+    scale_of,
+    survey,
+)
 
 __all__ = ["STAGE_OVERHEAD", "Progress", "cli", "expected_seconds", "plan", "recorded_seconds",
            "run"]
 
-STAGE_OVERHEAD = 20.0   # s: a kernel's start, imports and I/O of a stage (estimate)
-PACE_PRIOR = 300.0      # s: how much of the plan the pace of finished stages must outweigh
-SECONDS_KEYS = ("train_seconds", "train_seconds_here", "seconds")   # fits and searches
-RUNNING = re.compile(r"^Running stage '([^']+)':")
-LOCKED = re.compile(r"^Updating lock file")
-TIMES_FILE = Path("build") / "stage_seconds.json"
-# every notebook kernel prints it once (ipykernel on a local TCP socket); not shown
-KERNEL_NOISE = "[IPKernelApp] WARNING | Kernel is running over TCP without encryption"
-
-
-def plan(root: str | Path = ".") -> list[str]:
-    """The stages a plain ``dvc repro`` in ``root`` will run, in its order: those that changed
-    against ``dvc.lock`` (a dependency, parameter, command or output) and those downstream of
-    them (their inputs are about to change). An upper bound: a stage whose lost outputs DVC can
-    check out of its cache, or whose new inputs turn out the same bytes, is not run again.
-    ``dvc repro --dry`` cannot tell on a fresh clone: it stops at the first dependency an
-    earlier stage has yet to write.
-    """
-    return _survey(root)[0]
-
-
-def _survey(root: str | Path) -> tuple[list[str], dict[str, list[str]]]:
-    """:func:`plan`'s stages and every stage's metrics files, from one look at the repository.
-    No ``dvc.yaml`` in ``root``, or one DVC cannot read: an error naming it (and the line)."""
-    from dvc.dvcfile import PROJECT_FILE
-    from dvc.exceptions import DvcException
-
-    if not (Path(root) / PROJECT_FILE).is_file():
-        raise FileNotFoundError(f"{Path(root) / PROJECT_FILE}: no pipeline there (run nwn "
-                                "reproduce in the repository, or give --root)")
-    try:
-        return _survey_dvc(root)
-    except DvcException as exc:   # DVC names the file; its cause holds the line
-        cause = f": {exc.__cause__}" if exc.__cause__ else ""
-        raise RuntimeError(f"{Path(root) / PROJECT_FILE}: {exc}{cause}") from exc
-
-
-def _survey_dvc(root: str | Path) -> tuple[list[str], dict[str, list[str]]]:
-    from dvc.dvcfile import PROJECT_FILE
-    from dvc.repo import Repo
-    from dvc.repo.reproduce import collect_stages, get_active_graph, plan_repro
-
-    # DVC's API resolves paths against the working directory, as its command line does
-    with contextlib.chdir(root), Repo(".") as repo, repo.lock:
-        graph = get_active_graph(repo.index.graph)   # edges: a stage -> the stages it reads
-        planned: list = []
-        for stage in plan_repro(graph, collect_stages(repo, [PROJECT_FILE])):   # upstream first
-            if any(d in planned for d in graph.successors(stage)) or stage.changed():
-                planned.append(stage)
-        metrics = {st.name: [o.def_path for o in st.outs if o.metric] for st in repo.index.stages}
-        return [st.name for st in planned], metrics   # names as DVC prints them: train@case
-
-
-def recorded_seconds(metrics: Any) -> float:
-    """The sum of the fit and search seconds (:data:`SECONDS_KEYS`) anywhere in a metrics
-    document.
-
-    >>> recorded_seconds({"train_seconds": 90.5, "rows": [{"seconds": 2}, {"n": 7}]})
-    92.5
-    """
-    if isinstance(metrics, dict):
-        return sum(float(v) if k in SECONDS_KEYS and isinstance(v, (int, float))
-                   else recorded_seconds(v) for k, v in metrics.items())
-    if isinstance(metrics, list):
-        return sum(recorded_seconds(v) for v in metrics)
-    return 0.0
-
-
-def expected_seconds(stages: Iterable[str], metrics_of: dict[str, list[str]],
-                     measured: dict[str, float], root: Path) -> dict[str, float]:
-    """Each stage's expected seconds: ``measured`` here before, else :data:`STAGE_OVERHEAD`
-    plus :func:`recorded_seconds` of its metrics files (``metrics_of``, paths under ``root``;
-    a missing or unreadable file counts 0).
-
-    >>> expected_seconds(["a", "b"], {"b": []}, {"a": 12.0}, Path("."))
-    {'a': 12.0, 'b': 20.0}
-    """
-    out = {}
-    for s in stages:
-        if s in measured:
-            out[s] = measured[s]
-            continue
-        total = STAGE_OVERHEAD
-        for f in metrics_of.get(s, []):
-            try:
-                total += recorded_seconds(json.loads((root / f).read_text()))
-            except (OSError, ValueError):
-                pass
-        out[s] = total
-    return out
+LOCKED = re.compile(r"^Updating lock file")   # DVC has recorded the stage it ran
 
 
 class Progress:
@@ -197,79 +126,16 @@ class Progress:
             self.current = None
         return text + "\n"
 
-
-def _dvc() -> str:
-    here = Path(sys.executable).parent / "dvc"
-    return str(here) if here.exists() else "dvc"
-
-
-def _read_times(path: Path) -> dict[str, dict[str, float]]:
-    """``{scale: {stage: seconds}}`` from :data:`TIMES_FILE` (empty when absent or unreadable:
-    it is only an estimate)."""
-    try:
-        return {str(scale): {str(k): float(v) for k, v in stages.items()}
-                for scale, stages in json.loads(path.read_text()).items()}
-    except (OSError, ValueError, AttributeError):
-        return {}
-
-
-def _scale(root: Path) -> str:
-    try:
-        return str(yaml.safe_load((root / "params.yaml").read_text()).get("scale", "full"))
-    except (OSError, yaml.YAMLError, AttributeError):
-        return "full"
-
-
-class _NoGit(Exception):
-    """git cannot say which tracked files are missing here (not a work tree, git absent)."""
-
-
-def _git(root: Path, *args: str, stdin: bytes = b"") -> bytes:
-    try:
-        proc = subprocess.run(["git", *args], cwd=root, input=stdin, capture_output=True)
-    except OSError as exc:   # no git on PATH
-        raise _NoGit(f"git not found ({exc.strerror})") from exc
-    if proc.returncode:
-        said = proc.stderr.decode(errors="replace").strip().splitlines()
-        raise _NoGit(said[-1] if said else f"git {args[0]} exited {proc.returncode}")
-    return proc.stdout
-
-
-def _missing(root: Path) -> set[str]:
-    """The git-tracked files under ``root`` missing from the working tree (paths relative to
-    it; ``git ls-files --deleted``). :class:`_NoGit` where git cannot tell."""
-    return {os.fsdecode(f) for f in _git(root, "ls-files", "--deleted", "-z").split(b"\0") if f}
-
-
-def _restore(root: Path, before: set[str] | str) -> str:
-    """Put back the tracked files under ``root`` that are missing now but were not before the
-    run (``before``: :func:`_missing` then, or why git could not tell), as git has them (its
-    index: the committed file, or the one staged), with ``git checkout-index --stdin``: the
-    paths taken literally, never over a file that exists. The line that says how many."""
-    try:
-        if isinstance(before, str):
-            raise _NoGit(before)
-        lost = sorted(_missing(root) - before)
-        if lost:
-            _git(root, "checkout-index", "-u", "-z", "--stdin",
-                 stdin=b"".join(os.fsencode(f) + b"\0" for f in lost))
-    except _NoGit as exc:
-        return f"{root}: committed files DVC removed are not restored ({exc}): nothing restored"
-    if not lost:
-        return "no committed file is missing: nothing to restore"
-    back = [f for f in lost if os.path.lexists(root / f)]
-    failed = [f for f in lost if f not in back]
-    return (f"restored {len(back)} committed file{'s' if len(back) != 1 else ''} the run had "
-            f"removed{': ' if back else ''}{', '.join(back[:3])}{', ...' if len(back) > 3 else ''}"
-            f"{f' (not {len(failed)}: ' + ', '.join(failed) + ')' if failed else ''}")
+LOCKED = re.compile(r"^Updating lock file")   # DVC has recorded the stage it ran
 
 
 def _progress(root: Path, planned: bool) -> tuple[Progress, dict[str, dict[str, float]], dict[str, float]]:
     """The :class:`Progress` of a run in ``root`` (``planned``: a plain ``dvc repro``, whose
     stages :func:`plan` knows), the times file's contents and this scale's part of them."""
-    stages, metrics_of = _survey(root) if planned else ([], {})
-    times = _read_times(root / TIMES_FILE)
-    measured = times.setdefault(_scale(root), {})
+    found = survey(root) if planned else Survey([], {}, {}, {})
+    stages, metrics_of = found.plan, found.metrics
+    times = read_times(root / TIMES_FILE)
+    measured = times.setdefault(scale_of(root), {})
     return Progress(stages, expected_seconds(stages, metrics_of, measured, root)), times, measured
 
 
@@ -304,12 +170,9 @@ def run(args: Sequence[str] = (), root: str | Path = ".", out: TextIO | None = N
     planned = command is None and not args
     # else a stage named or DVC's options: DVC decides, the stage lines say "[?]"
     progress, times, measured = _progress(root, planned)
-    dvc = list(command) if command is not None else [_dvc(), "repro", *args]
+    dvc = list(command) if command is not None else [dvc_executable(), "repro", *args]
     times_path = root / TIMES_FILE
-    try:
-        before: set[str] | str = _missing(root)   # missing already: not the run's to put back
-    except _NoGit as exc:
-        before = str(exc)
+    before = before_run(root)   # missing already: not the run's to put back
     out.write(progress.header(planned))
     out.flush()
     proc = subprocess.Popen(dvc, cwd=root, env=env, stdout=subprocess.PIPE,
@@ -340,7 +203,7 @@ def run(args: Sequence[str] = (), root: str | Path = ".", out: TextIO | None = N
     try:
         rc = follow()
     except BaseException:   # a second Ctrl-C while DVC stops: still put back what it removed
-        out.write(_restore(root, before) + "\n")
+        out.write(restore(root, before) + "\n")
         out.flush()
         raise
     total = duration(progress.clock() - progress.t0)
@@ -348,7 +211,7 @@ def run(args: Sequence[str] = (), root: str | Path = ".", out: TextIO | None = N
         out.write(f"done in {total}: {len(progress.finished)} stages run\n")
         out.flush()
         return rc
-    restored = _restore(root, before)
+    restored = restore(root, before)
     stopped = progress.current   # the stage DVC had started and not finished, if any
     left = [s for s in progress.plan if s not in progress.finished]
     if planned:
@@ -375,41 +238,84 @@ def run(args: Sequence[str] = (), root: str | Path = ".", out: TextIO | None = N
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="nwn reproduce", allow_abbrev=False,   # --p is dvc repro's, not --plan
-        usage="nwn reproduce [-h] [--root DIR] [--plan] [DVC_ARGS ...]",
+        usage="nwn reproduce [-h] [--root DIR] [--plan] [-j N] [--check ...] [DVC_ARGS ...]",
         description="`make reproduce`: dvc repro with the stages to run, their expected seconds, "
-                    "and [k/N] stage | elapsed | time left at each stage. Stopped (Ctrl-C, a "
-                    "failing stage), it puts back the committed files DVC had removed; run again, "
-                    "it resumes at its first unfinished stage.",
+                    "and [k/N] stage | elapsed | time left at each stage, independent stages side "
+                    "by side. Stopped (Ctrl-C, a failing stage), it puts back the committed files "
+                    "DVC had removed; run again, it resumes at its first unfinished stage.",
         epilog="Every other argument, anywhere, goes to dvc repro (e.g. --force, --dry, a stage, "
-               "-s STAGE; `dvc repro --help` lists them); after `--` all do, as they are.")
+               "-s STAGE; `dvc repro --help` lists them); after `--` all do, as they are. With "
+               "options other than --force, the stages run one at a time (DVC decides which).")
     p.add_argument("--root", default=".", metavar="DIR", help="the repository (.)")
     p.add_argument("--plan", action="store_true",
                    help="list the stages a plain dvc repro would run, with their expected "
-                        "seconds, and run nothing")
+                        "seconds and which run together, and run nothing")
+    p.add_argument("-j", "--jobs", type=int, default=None, metavar="N",
+                   help="stages at a time, their fits' threads within the cores (default: as "
+                        "many as the cores allow; 1: one dvc repro, one stage at a time)")
+    p.add_argument("--check", action="store_true",
+                   help="the claims check (make check): the rest of the arguments are its own "
+                        "(nwn reproduce --check --help)")
     return p
 
 
 def cli(argv: Sequence[str]) -> int:
-    """``nwn reproduce ARGV``: ``--root DIR`` (``--root=DIR``), ``--plan`` and ``-h`` wherever
-    they are; every other argument goes to ``dvc repro`` (:func:`run`) in its order, and so
-    does all after a ``--`` (the ``--`` itself is dropped). The exit status: DVC's, or 0 after
-    ``--plan``. Errors (no ``dvc.yaml`` under the root, ``--plan`` with DVC's options) raise
-    :class:`ValueError`, :class:`FileNotFoundError` or :class:`RuntimeError` naming the file.
+    """``nwn reproduce ARGV``: ``--root DIR`` (``--root=DIR``), ``--plan``, ``-j N`` and ``-h``
+    wherever they are; every other argument goes to ``dvc repro`` (:func:`run`) in its order,
+    and so does all after a ``--`` (the ``--`` itself is dropped). Without DVC arguments (or
+    with ``--force`` alone) the stages run side by side
+    (:func:`nwnlib.experiments.jobs.run_jobs`, ``-j`` of them at most; default :func:`cores`),
+    else one at a time. ``--check`` hands the rest to the claims
+    check (:mod:`nwnlib.experiments.check`). The exit status: DVC's, or 0 after ``--plan``.
+    Errors (no ``dvc.yaml`` under the root, ``--plan`` with DVC's options, ``-j`` below 1 or with
+    DVC's options) raise :class:`ValueError`, :class:`FileNotFoundError` or
+    :class:`RuntimeError` naming the file.
 
-    >>> cli(["--plan", "--force"])
+    >>> cli(["--plan", "--dry"])
     Traceback (most recent call last):
     ...
-    ValueError: --plan shows a plain dvc repro's stages; with --force ask DVC: nwn reproduce --dry --force
+    ValueError: --plan shows a plain dvc repro's stages; with --dry ask DVC: nwn reproduce --dry --dry
+    >>> cli(["-j", "2", "--dry"])
+    Traceback (most recent call last):
+    ...
+    ValueError: -j 2 runs stages side by side; with --dry one at a time: nwn reproduce -j 1 --dry
     """
     argv = list(argv)
+    if argv[:1] == ["--check"]:
+        from . import check
+
+        return check.main(argv[1:])
     cut = argv.index("--") if "--" in argv else len(argv)
     opts, dvc_args = _parser().parse_known_args(argv[:cut])
     dvc_args += [a for a in argv[cut + 1:] if a != "--"]
+    if opts.check:
+        raise ValueError("--check comes first: nwn reproduce --check [its options]")
+    if opts.jobs is not None and opts.jobs < 1:
+        raise ValueError(f"-j must be at least 1, got {opts.jobs}")
+    force = dvc_args in (["--force"], ["-f"])
+    side = not dvc_args or force
+    jobs = opts.jobs if opts.jobs is not None else (cores() if side else 1)
+    if jobs > 1 and not side:
+        given = " ".join(dvc_args)
+        raise ValueError(f"-j {jobs} runs stages side by side; with {given} one at a time: "
+                         f"nwn reproduce -j 1 {given}")
     if opts.plan:
-        if dvc_args:
+        if dvc_args and not (force and jobs > 1):
             given = " ".join(dvc_args)
             raise ValueError(f"--plan shows a plain dvc repro's stages; with {given} ask DVC: "
                              f"nwn reproduce --dry {given}")
-        sys.stdout.write(_progress(Path(opts.root), True)[0].header())
+        sys.stdout.write(_plan_text(Path(opts.root), jobs, force))
         return 0
+    if jobs > 1:
+        return side_by_side.run_jobs(jobs, opts.root, force, n_cores=cores())
     return run(dvc_args, opts.root)
+
+
+def _plan_text(root: Path, jobs: int, force: bool) -> str:
+    """What ``--plan`` prints: one at a time, :class:`Progress`'s header; else the
+    :class:`~nwnlib.experiments.jobs.Timeline`'s."""
+    if jobs == 1:
+        return _progress(root, True)[0].header()
+    return side_by_side.timeline(root, jobs, force, cores())[1].header()
+
+
