@@ -19,7 +19,7 @@ import torch
 from nwnlib.data.generate import generate
 from nwnlib.detect import progress, train
 from nwnlib.detect.detector_params import ModelConfig, TrainConfig
-from nwnlib.experiments import jobs, reproduce
+from nwnlib.experiments import jobs, reproduce, stages
 
 BIN = Path(sys.executable).parent
 
@@ -118,7 +118,7 @@ def test_the_time_left_follows_the_pace_of_the_finished_stages():
     p = reproduce.Progress(["a", "b", "c"], {"a": 1500.0, "b": 600.0, "c": 1200.0}, clock=clock)
     assert "about 55.0 min left" in p.line("Running stage 'a':")
     p.line("Updating lock file 'dvc.lock'")                 # a: 3000 s for 1500 expected
-    pace = (3000 + reproduce.PACE_PRIOR) / (1500 + reproduce.PACE_PRIOR)
+    pace = (3000 + stages.PACE_PRIOR) / (1500 + stages.PACE_PRIOR)
     assert pace > 1.8
     assert (f"[2/3] b | 50.0 min elapsed | about {reproduce.duration(pace * 1800)} left"
             in p.line("Running stage 'b':"))

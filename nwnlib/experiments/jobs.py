@@ -18,7 +18,6 @@ leave ``dvc.lock``, the cache and the run cache exactly as one ``dvc repro`` doe
 from __future__ import annotations
 
 import contextlib
-import json
 import os
 import queue
 import re
@@ -32,21 +31,20 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TextIO
 
-from ..base.files import write_text_atomic
 from ..detect.progress import duration
 from .restore import before_run, restore
 from .stages import (
     KERNEL_NOISE,
     PACE_PRIOR,
     RUNNING,
-    TIMES_FILE,
     cores,
     dvc_executable,
     expected_seconds,
+    pace,
     plan,
-    read_times,
-    scale_of,
+    save_times,
     stage_threads,
+    stage_times,
     survey,
 )
 
@@ -258,14 +256,12 @@ class Timeline:
 
     def left(self) -> float:
         """Expected seconds until the plan is done, from now."""
-        done_expected = sum(self.expected.get(s, 0.0) for s in self.finished)
-        base = done_expected + self.prior
-        pace = (sum(self.finished.values()) + self.prior) / base if base > 0 else 1.0
+        rate = pace(self.finished, self.expected, self.prior)
         now = self.clock()
-        running = {s: max(pace * self.expected.get(s, 0.0) - (now - t), 0.0)
+        running = {s: max(rate * self.expected.get(s, 0.0) - (now - t), 0.0)
                    for s, t in self.begun.items() if s not in self.finished}
         rest = [s for s in self.plan if s not in self.begun]
-        seconds = {s: pace * self.expected.get(s, 0.0) for s in rest}
+        seconds = {s: rate * self.expected.get(s, 0.0) for s in rest}
         return max((s.end for s in self._schedule(rest, seconds, running)), default=0.0)
 
     def started(self, stage: str) -> str:
@@ -289,8 +285,7 @@ def timeline(root: Path, jobs: int, force: bool, n_cores: int):
     """A side-by-side run's :class:`~nwnlib.experiments.stages.Survey`, :class:`Timeline`, the
     times file's contents and this scale's part of them (the run adds to it)."""
     found = survey(root, force)
-    times = read_times(root / TIMES_FILE)
-    measured = times.setdefault(scale_of(root), {})
+    times, measured = stage_times(root)
     expected = expected_seconds(found.plan, found.metrics, measured, root)
     threads = stage_threads({s: found.params.get(s, []) for s in found.plan}, root)
     line = Timeline(found.plan, found.after, expected, threads, jobs, n_cores, time.perf_counter,
@@ -356,9 +351,7 @@ def run_jobs(jobs: int, root: str | Path = ".", force: bool = False, out: TextIO
                 text = ""
                 if stage in ran:
                     measured[stage] = line.finished[stage]
-                    times_path = root / TIMES_FILE
-                    times_path.parent.mkdir(parents=True, exist_ok=True)
-                    write_text_atomic(times_path, json.dumps(times, indent=1, sort_keys=True) + "\n")
+                    save_times(root, times)
         out.write(text)
         out.flush()
 

@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import json
 import os
 import re
 import subprocess
@@ -40,24 +39,22 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TextIO
 
-from ..base.files import write_text_atomic
 from ..detect.progress import duration
 from . import jobs as side_by_side
 from .restore import before_run, restore
 from .stages import (
     KERNEL_NOISE,
-    PACE_PRIOR,
     RUNNING,
     STAGE_OVERHEAD,
-    TIMES_FILE,
     Survey,
     cores,
     dvc_executable,
     expected_seconds,
+    pace,
     plan,
-    read_times,
     recorded_seconds,
-    scale_of,
+    save_times,
+    stage_times,
     survey,
 )
 
@@ -105,12 +102,10 @@ class Progress:
 
     def left(self) -> float:
         """Expected seconds of the stages not finished, rescaled by the finished ones' pace
-        (the plan counting as :data:`PACE_PRIOR` seconds of stages on time, so that a few short
-        stages do not swing it)."""
-        done_expected = sum(self.expected.get(s, 0.0) for s in self.finished)
-        done = sum(self.finished[s] for s in self.finished if s in self.expected)
-        pace = (done + PACE_PRIOR) / (done_expected + PACE_PRIOR)
-        return pace * sum(self.expected.get(s, 0.0) for s in self.plan if s not in self.finished)
+        (:func:`~nwnlib.experiments.stages.pace`: the plan counting as ``PACE_PRIOR`` seconds of
+        stages on time, so that a few short stages do not swing it)."""
+        left = sum(self.expected.get(s, 0.0) for s in self.plan if s not in self.finished)
+        return pace(self.finished, self.expected) * left
 
     def line(self, text: str) -> str:
         text = text.rstrip("\n")
@@ -134,8 +129,7 @@ def _progress(root: Path, planned: bool) -> tuple[Progress, dict[str, dict[str, 
     stages :func:`plan` knows), the times file's contents and this scale's part of them."""
     found = survey(root) if planned else Survey([], {}, {}, {})
     stages, metrics_of = found.plan, found.metrics
-    times = read_times(root / TIMES_FILE)
-    measured = times.setdefault(scale_of(root), {})
+    times, measured = stage_times(root)
     return Progress(stages, expected_seconds(stages, metrics_of, measured, root)), times, measured
 
 
@@ -171,7 +165,6 @@ def run(args: Sequence[str] = (), root: str | Path = ".", out: TextIO | None = N
     # else a stage named or DVC's options: DVC decides, the stage lines say "[?]"
     progress, times, measured = _progress(root, planned)
     dvc = list(command) if command is not None else [dvc_executable(), "repro", *args]
-    times_path = root / TIMES_FILE
     before = before_run(root)   # missing already: not the run's to put back
     out.write(progress.header(planned))
     out.flush()
@@ -189,8 +182,7 @@ def run(args: Sequence[str] = (), root: str | Path = ".", out: TextIO | None = N
             if len(progress.finished) > saved:   # a stage ended: keep its seconds for next time
                 saved = len(progress.finished)
                 measured.update(progress.finished)
-                times_path.parent.mkdir(parents=True, exist_ok=True)
-                write_text_atomic(times_path, json.dumps(times, indent=1, sort_keys=True) + "\n")
+                save_times(root, times)
 
     def follow() -> int:
         try:

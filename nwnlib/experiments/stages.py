@@ -24,9 +24,11 @@ from typing import Any
 
 import yaml
 
+from ..base.files import write_text_atomic
+
 __all__ = ["KERNEL_NOISE", "PACE_PRIOR", "RUNNING", "STAGE_OVERHEAD", "Survey", "TIMES_FILE",
            "cores", "dvc_executable", "expected_seconds", "plan", "read_times", "recorded_seconds",
-           "scale_of", "stage_threads", "survey"]
+           "save_times", "scale_of", "stage_threads", "stage_times", "survey", "pace"]
 
 STAGE_OVERHEAD = 20.0   # s: a kernel's start, imports and I/O of a stage (estimate)
 PACE_PRIOR = 300.0      # s: how much of the plan the pace of finished stages must outweigh
@@ -170,6 +172,34 @@ def expected_seconds(stages: Iterable[str], metrics_of: dict[str, list[str]],
             total += recorded_seconds(metrics) / at_once
         out[s] = total
     return out
+
+
+def stage_times(root: Path) -> tuple[dict[str, dict[str, float]], dict[str, float]]:
+    """:data:`TIMES_FILE`'s contents under ``root`` and this scale's part of them (a run adds the
+    stages it finishes there, and :func:`save_times` writes it back)."""
+    times = read_times(root / TIMES_FILE)
+    return times, times.setdefault(scale_of(root), {})
+
+
+def save_times(root: Path, times: dict[str, dict[str, float]]) -> None:
+    """Write :func:`stage_times`'s contents back to :data:`TIMES_FILE` (atomically)."""
+    path = root / TIMES_FILE
+    path.parent.mkdir(parents=True, exist_ok=True)
+    write_text_atomic(path, json.dumps(times, indent=1, sort_keys=True) + "\n")
+
+
+def pace(finished: dict[str, float], expected: dict[str, float],
+         prior: float = PACE_PRIOR) -> float:
+    """How much longer than expected the finished stages took, the plan counting as ``prior``
+    seconds of stages on time (so that a few short stages do not swing it); stages without an
+    expectation do not count.
+
+    >>> pace({"a": 60.0}, {"a": 40.0, "b": 40.0})   # (60 + 300) / (40 + 300)
+    1.0588235294117647
+    """
+    done = [s for s in finished if s in expected]
+    base = sum(expected[s] for s in done) + prior
+    return (sum(finished[s] for s in done) + prior) / base if base > 0 else 1.0
 
 
 def dvc_executable() -> str:
